@@ -1,0 +1,43 @@
+# ilc-ros: bootstrap (venv + pinned ROS 2 wheels), build (colcon), demo, test, bench, lint.
+# Every target bootstraps what is missing and skips what is done.
+SHELL := /bin/bash
+ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
+VENV := $(ROOT)/.venv
+ENV := source $(ROOT)/tools/env.sh
+STAMP_VENV := $(VENV)/.ilc-requirements.sha256
+STAMP_BUILD := $(ROOT)/ros2_ws/install/.ilc-build-stamp
+SOURCES := $(shell find $(ROOT)/src -name '*.msg' -o -name '*.srv' -o -name 'CMakeLists.txt' -o -name 'package.xml' -o -name 'setup.py' -o -name 'setup.cfg' -o -name '*.yaml' -o -name '*.json' | grep -v '/__pycache__/')
+PYTEST_ARGS ?=
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: bootstrap build demo test lint bench clean help
+
+help:
+	@echo "make demo | make test | make bench | make lint | make build | make bootstrap | make clean"
+
+bootstrap: $(STAMP_VENV)
+$(STAMP_VENV): $(ROOT)/requirements.txt $(ROOT)/tools/bootstrap_venv.sh $(ROOT)/tools/fix_cmake_exports.py
+	$(ROOT)/tools/bootstrap_venv.sh
+
+# --symlink-install: Python sources are linked, so edits under src/ need no rebuild;
+# a rebuild happens when an interface, package manifest or data file changes.
+build: $(STAMP_BUILD)
+$(STAMP_BUILD): $(STAMP_VENV) $(SOURCES)
+	$(ENV) && cd $(ROOT)/ros2_ws && colcon --log-base log build --symlink-install \
+	  --event-handlers console_direct- --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE=$(VENV)/bin/python
+	touch $@
+
+demo: build
+	$(ROOT)/ilc demo
+
+lint: $(STAMP_VENV)
+	$(ENV) && ruff check $(ROOT)/src $(ROOT)/tests $(ROOT)/bench $(ROOT)/tools
+
+test: build lint
+	$(ENV) && cd $(ROOT) && python -m pytest $(PYTEST_ARGS)
+
+bench: build
+	$(ENV) && cd $(ROOT) && for b in bench/bench_*.py; do echo "== $$b"; python $$b || exit 1; done
+
+clean:
+	rm -rf $(ROOT)/ros2_ws/build $(ROOT)/ros2_ws/install $(ROOT)/ros2_ws/log

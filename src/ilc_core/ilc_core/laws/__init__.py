@@ -1,0 +1,1 @@
+"""Learning laws on the common interface of ilc_core.law.Law."""

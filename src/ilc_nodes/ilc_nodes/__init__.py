@@ -1,0 +1,1 @@
+"""ilc_nodes: the ROS 2 nodes of ilc-ros and the `ilc` command line."""

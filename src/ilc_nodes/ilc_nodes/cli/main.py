@@ -1,0 +1,57 @@
+"""Entry point of `ilc` (run through ./ilc, which sets up the environment first)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ilc_nodes.cli import experiment
+from ilc_nodes.cli.common import CommandError, not_built
+
+DESCRIPTION = """\
+ilc-ros command line: offline experiments, pulse design, the ROS demo graph, nodes, logs.
+
+commands:
+  experiment PLANT --law LAW --trials K   offline run of a plant's truth model with a law
+  pulse design|request|sweep              robust actuation pulses for the inkjet channel
+  demo                                    start plant, learner, pulse server and logger
+  run NODE [--ros-args ...]               start one node (the local `ros2 run`)
+  log info|replay|export|plot PATH        inspect, republish, export, plot MCAP trial logs
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ilc", description=DESCRIPTION,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    experiment.register(sub)
+    for name, issue, text in (("pulse", 5, "robust actuation pulses for the inkjet channel"),
+                              ("demo", 7, "start plant, learner, pulse server and logger"),
+                              ("run", 7, "start one node (the local `ros2 run`)"),
+                              ("log", 7, "inspect, replay, export and plot MCAP trial logs")):
+        p = sub.add_parser(name, help=text, description=text)
+        p.set_defaults(func=not_built(name, issue))
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if getattr(args, "command", None) is None:
+        parser.print_help()
+        return 2
+    if extra and not getattr(args, "accepts_extra", False):
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    args.extra = extra
+    try:
+        args.func(args)
+    except CommandError as exc:
+        print(f"ilc: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

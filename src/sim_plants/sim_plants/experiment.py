@@ -1,0 +1,39 @@
+"""Offline experiment: a truth plant and a law, trial after trial.
+
+This is the loop that the ROS graph runs across processes (plant node -> learner node);
+both call the same Plant.run_trial and Law.update, so the numbers agree.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ilc_core.law import Law
+from ilc_core.metrics import trial_metrics
+from sim_plants.plant import Plant
+from sim_plants.registry import get_setup
+
+
+def run_trials(truth: Plant, learner: Law, reference, trials: int) -> dict:
+    """Run ``trials`` trials of ``truth`` under ``learner``: per-trial metrics, update times."""
+    if trials < 1:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    u = learner.initial_input()
+    rows, update_seconds = [], []
+    for j in range(trials):
+        result = truth.run_trial(u)
+        rows.append({"trial": j, **trial_metrics(reference, result.output)})
+        t0 = time.perf_counter()
+        u = learner.update(result.input, result.output)
+        update_seconds.append(time.perf_counter() - t0)
+    return {"law": learner.name, "trials": rows, "update_seconds": update_seconds}
+
+
+def run_experiment(plant: str, law: str, trials: int, seed: int = 0, model_error=None,
+                   reference_path=None, options: dict | None = None) -> dict:
+    """The JSON object of `./ilc experiment`: {"plant", "law", "seed", "trials", "update_seconds", ...}."""
+    setup = get_setup(plant)
+    setup.check_law(law)
+    result = setup.run_experiment(law, trials, seed=seed, model_error=model_error,
+                                  reference_path=reference_path, options=options)
+    return {"plant": plant, **result, "law": law, "seed": seed}

@@ -1,0 +1,26 @@
+"""Plant names -> setups. Imports are lazy so that one plant's heavy dependencies
+(CasADi graphs, SDP solvers) load only when that plant is used."""
+
+from __future__ import annotations
+
+import importlib
+
+from sim_plants.plant import PlantSetup
+
+# name -> "module:attribute" of a PlantSetup subclass (instantiated without arguments).
+PLANTS: dict[str, str] = {
+    "lag": "sim_plants.lag.setup:LagSetup",
+}
+
+
+def plant_names() -> list[str]:
+    return sorted(PLANTS)
+
+
+def get_setup(name: str) -> PlantSetup:
+    try:
+        target = PLANTS[name]
+    except KeyError:
+        raise KeyError(f"unknown plant {name!r}; known plants: {', '.join(plant_names())}") from None
+    module, attr = target.split(":")
+    return getattr(importlib.import_module(module), attr)()

@@ -1,0 +1,78 @@
+"""Shared fixtures: a private ROS 2 environment per test and process clean-up."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture
+def ros_env(tmp_path):
+    """Environment for child ROS processes: random ROS_DOMAIN_ID, localhost-only discovery,
+    ROS logs under tmp_path."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(random.randint(1, 100))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_LOG_DIR"] = str(tmp_path / "ros_log")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+class Processes:
+    """Starts child processes in their own process groups and always ends them."""
+
+    def __init__(self, env):
+        self.env = env
+        self.procs: list[subprocess.Popen] = []
+
+    def start(self, args, **kw) -> subprocess.Popen:
+        kw.setdefault("stdout", subprocess.PIPE)
+        kw.setdefault("stderr", subprocess.STDOUT)
+        kw.setdefault("text", True)
+        p = subprocess.Popen(args, env=kw.pop("env", self.env), start_new_session=True, **kw)
+        self.procs.append(p)
+        return p
+
+    def python(self, *args, **kw) -> subprocess.Popen:
+        return self.start([sys.executable, *args], **kw)
+
+    def stop(self, p: subprocess.Popen, sig=signal.SIGINT, timeout=10.0) -> int:
+        if p.poll() is None:
+            try:
+                os.killpg(p.pid, sig)
+            except ProcessLookupError:
+                pass
+            try:
+                p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(5)
+        return p.returncode
+
+    def stop_all(self):
+        for p in reversed(self.procs):
+            self.stop(p, timeout=5.0)
+
+
+@pytest.fixture
+def procs(ros_env):
+    ps = Processes(ros_env)
+    yield ps
+    ps.stop_all()
+
+
+def wait_for(predicate, timeout=20.0, interval=0.05, what="condition"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(interval)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")

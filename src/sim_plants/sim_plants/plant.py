@@ -93,7 +93,8 @@ class PlantSetup(ABC):
 
     def check_law(self, law: str) -> None:
         if law not in self.laws:
-            raise LawError(f"law {law!r} is not available for plant {self.name!r}; choose one of {', '.join(self.laws)}")
+            raise LawError(f"law {law!r} is not available for plant {self.name!r}; "
+                           f"choose one of {', '.join(self.laws)}")
 
 
 def load_reference(path) -> np.ndarray:

@@ -5,7 +5,7 @@
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 venv="${ILC_VENV:-$root/.venv}"
-req="$root/requirements.txt"
+req="${ILC_REQUIREMENTS:-$root/requirements.txt}"
 stamp="$venv/.ilc-requirements.sha256"
 want="$(sha256sum "$req" | cut -d' ' -f1)"
 

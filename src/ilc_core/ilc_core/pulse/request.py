@@ -1,0 +1,254 @@
+"""Request / result API of robust actuation-pulse design (the DesignPulse service contract).
+
+Usage (what the ROS pulse server and the CLI call)::
+
+    from ilc_core.pulse.request import PulseRequest, PulseRequestError, design_pulse
+
+    req = PulseRequest(method="robust-pdlf", plant_preset="khalate2012")
+    req.validate()              # raises PulseRequestError(reason) for bad input
+    resp = design_pulse(req)    # never raises for bad input
+
+``PulseRequest`` mirrors ``ilc_msgs/srv/DesignPulse`` Request field by field:
+
+=================== =========================================================================
+method              "nominal" (Lemma 1) | "robust-common" (Thm 1) | "robust-pdlf" (Thm 2) | "fir"
+plant_preset        named model ("khalate2012"); "" = the explicit model below
+numerator           nominal channel numerator, descending powers of q (strictly proper)
+denominator         nominal channel denominator, monic
+vertex_numerators   V x len(numerator) (2-D, or flat row-major as in the message)
+vertex_denominators V x len(denominator); V = 0 means nominal only
+sample_time         [s]; 0 = the preset's
+reference           y_ref samples [m/s], y_ref(0) = 0; empty = documented surrogate (reference.py)
+reference_order     state order of the ERA realisation of y_ref; 0 = default (8)
+pulse_length        [samples] length of the returned waveform; 0 = default
+voltage_limit       [V] bound on |u| (fir: constraint; other methods: checked); 0 = none
+=================== =========================================================================
+
+``design_pulse(request, cache=True)`` returns a dict with exactly the DesignPulse Response
+fields: success, message, waveform [V], sample_time [s], gamma_upper, gamma_lower,
+nominal_cost, vertex_costs, no_pulse_cost (squared H2 costs, (m/s)^2 per pulse),
+solver_status, solve_seconds [s]. On failure success=False, message gives the reason and
+the waveform is empty. Identical requests are served from the on-disk cache (cache.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ilc_core.pulse.presets import get_preset
+
+METHODS = ("nominal", "robust-common", "robust-pdlf", "fir")
+MAX_REFERENCE_ORDER = 40
+MAX_PULSE_LENGTH = 100_000
+RESPONSE_FIELDS = ("success", "message", "waveform", "sample_time", "gamma_upper", "gamma_lower",
+                   "nominal_cost", "vertex_costs", "no_pulse_cost", "solver_status", "solve_seconds")
+
+
+class PulseRequestError(ValueError):
+    """A request the designer rejects; the message is the specific reason."""
+
+
+@dataclass
+class PulseRequest:
+    method: str = "robust-pdlf"
+    plant_preset: str = ""
+    numerator: list = field(default_factory=list)
+    denominator: list = field(default_factory=list)
+    vertex_numerators: list = field(default_factory=list)
+    vertex_denominators: list = field(default_factory=list)
+    sample_time: float = 0.0
+    reference: list = field(default_factory=list)
+    reference_order: int = 0
+    pulse_length: int = 0
+    voltage_limit: float = 0.0
+
+    def validate(self) -> ResolvedRequest:
+        """Check every field and return the resolved request; raise PulseRequestError otherwise."""
+        return resolve(self)
+
+    def canonical(self) -> dict:
+        """A JSON-able dict of all fields (lists of floats) used as the cache key."""
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = np.asarray(v, dtype=float).tolist() if isinstance(v, list | tuple | np.ndarray) else v
+        return out
+
+
+@dataclass
+class ResolvedRequest:
+    """A validated request with presets and defaults filled in (arrays, SI units)."""
+
+    method: str
+    numerator: np.ndarray        # (m+1,) padded to the denominator's length
+    denominator: np.ndarray      # (m+1,), monic
+    vertex_numerators: np.ndarray    # (V, m+1); V >= 1 (the nominal model when none are given)
+    vertex_denominators: np.ndarray  # (V, m+1)
+    sample_time: float
+    reference: np.ndarray | None     # samples, or None = surrogate
+    surrogate: dict | None           # surrogate recipe (from the preset)
+    reference_order: int
+    pulse_length: int
+    voltage_limit: float             # 0 = none
+    grid_points: int
+
+
+def _finite(name, values, ndim=1) -> np.ndarray:
+    try:
+        arr = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise PulseRequestError(f"{name} must be numeric") from None
+    if arr.ndim > ndim:
+        raise PulseRequestError(f"{name} must be a {ndim}-D array, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise PulseRequestError(f"{name} has non-finite values (NaN or inf)")
+    return arr
+
+
+def _model(num, den, label) -> tuple[np.ndarray, np.ndarray]:
+    """Strictly proper, monic, Schur-stable (num, den) padded to equal length."""
+    num, den = _finite(f"{label} numerator", num), _finite(f"{label} denominator", den)
+    if den.size < 2:
+        raise PulseRequestError(f"{label} denominator needs at least 2 coefficients (order >= 1)")
+    if abs(den[0] - 1.0) > 1e-12:
+        raise PulseRequestError(f"{label} denominator must be monic (leading coefficient 1), got {den[0]:g}")
+    if num.size == 0 or not np.any(num != 0.0):
+        raise PulseRequestError(f"{label} numerator is empty or zero")
+    if num.size > den.size or (num.size == den.size and num[0] != 0.0):
+        raise PulseRequestError(f"{label} model must be strictly proper (len(numerator) < len(denominator) "
+                                "or a leading zero)")
+    num = np.concatenate([np.zeros(den.size - num.size), num])
+    radius = float(np.max(np.abs(np.roots(den))))
+    if radius >= 1.0 - 1e-9:
+        raise PulseRequestError(f"{label} model is not Schur stable (largest pole modulus {radius:.6f})")
+    return num, den
+
+
+def _vertices(vnum, vden, num, den) -> tuple[np.ndarray, np.ndarray]:
+    vnum, vden = _finite("vertex_numerators", vnum, 2), _finite("vertex_denominators", vden, 2)
+    if vnum.size == 0 and vden.size == 0:
+        return num[None, :], den[None, :]
+    m = den.size
+    if vden.size % m:
+        raise PulseRequestError(f"vertex_denominators has {vden.size} values, not a multiple of {m}")
+    count = vden.size // m
+    if vnum.size % count:
+        raise PulseRequestError(f"vertex_numerators has {vnum.size} values for {count} vertices")
+    vnum, vden = vnum.reshape(count, -1), vden.reshape(count, m)
+    rows = [_model(vnum[i], vden[i], f"vertex {i}") for i in range(count)]
+    vnum, vden = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+    _check_contains(np.hstack([vnum, vden]), np.concatenate([num, den]))
+    return vnum, vden
+
+
+def _check_contains(points: np.ndarray, target: np.ndarray) -> None:
+    """The nominal coefficients must be a convex combination of the vertices' (an LP)."""
+    from scipy.optimize import linprog
+
+    count = points.shape[0]
+    scale = np.maximum(np.abs(target), 1e-12)
+    a_eq = np.vstack([(points / scale).T, np.ones((1, count))])
+    b_eq = np.concatenate([target / scale, [1.0]])
+    # minimise the L1 residual r: A alpha - b = r+ - r-
+    k = a_eq.shape[0]
+    c = np.concatenate([np.zeros(count), np.ones(2 * k)])
+    res = linprog(c, A_eq=np.hstack([a_eq, np.eye(k), -np.eye(k)]), b_eq=b_eq, bounds=(0, None), method="highs")
+    if res.status != 0 or res.fun > 1e-7:
+        raise PulseRequestError("the uncertainty vertices do not contain the nominal model (nominal coefficients "
+                                "are not a convex combination of the vertices')")
+
+
+def resolve(req: PulseRequest) -> ResolvedRequest:
+    """Validate ``req`` and fill in presets and defaults; raise PulseRequestError with the reason."""
+    if req.method not in METHODS:
+        raise PulseRequestError(f"unknown method {req.method!r}; choose one of {', '.join(METHODS)}")
+    explicit = len(req.numerator) > 0 or len(req.denominator) > 0
+    if req.plant_preset:
+        if explicit:
+            raise PulseRequestError("give either plant_preset or an explicit numerator/denominator, not both")
+        try:
+            preset = get_preset(req.plant_preset)
+        except KeyError as exc:
+            raise PulseRequestError(str(exc.args[0])) from None
+        num, den = preset["numerator"], preset["denominator"]
+        has_v = len(req.vertex_numerators) > 0 or len(req.vertex_denominators) > 0
+        vnum = req.vertex_numerators if has_v else preset["vertex_numerators"]
+        vden = req.vertex_denominators if has_v else preset["vertex_denominators"]
+        default_ts = preset["sample_time"]
+    else:
+        if not explicit:
+            raise PulseRequestError("no channel model: set plant_preset or numerator and denominator")
+        preset = get_preset("khalate2012")  # surrogate recipe and defaults only
+        num, den, vnum, vden = req.numerator, req.denominator, req.vertex_numerators, req.vertex_denominators
+        default_ts = 0.0
+    num, den = _model(num, den, "nominal")
+    vnum, vden = _vertices(vnum, vden, num, den)
+
+    ts = float(req.sample_time) if np.isfinite(req.sample_time) else -1.0
+    if ts < 0:
+        raise PulseRequestError(f"sample_time must be >= 0 s, got {req.sample_time}")
+    ts = ts or default_ts
+    if ts <= 0:
+        raise PulseRequestError("sample_time is required for an explicit channel model")
+
+    order = int(req.reference_order) or int(preset["surrogate_reference"]["order"])
+    if not 1 <= order <= MAX_REFERENCE_ORDER:
+        raise PulseRequestError(f"reference_order must be in 1..{MAX_REFERENCE_ORDER}, got {req.reference_order}")
+    ref = _finite("reference", req.reference)
+    if ref.size:
+        if ref.size < 2 * order + 3:
+            raise PulseRequestError(f"reference has {ref.size} samples; order {order} needs >= {2 * order + 3}")
+        if not np.any(ref[1:] != 0.0):
+            raise PulseRequestError("reference is identically zero")
+    design = preset["design"]
+    default_len = design["fir_length"] if req.method == "fir" else design["pulse_length"]
+    length = int(req.pulse_length) or int(default_len)
+    if not 1 <= length <= MAX_PULSE_LENGTH:
+        raise PulseRequestError(f"pulse_length must be in 1..{MAX_PULSE_LENGTH}, got {req.pulse_length}")
+    vmax = float(req.voltage_limit)
+    if not np.isfinite(vmax) or vmax < 0:
+        raise PulseRequestError(f"voltage_limit must be a finite value >= 0 V (0 = none), got {req.voltage_limit}")
+    return ResolvedRequest(req.method, num, den, vnum, vden, ts, ref if ref.size else None,
+                           None if ref.size else dict(preset["surrogate_reference"]), order, length, vmax,
+                           int(design["grid_points"]))
+
+
+def failure(message: str, sample_time: float = 0.0, seconds: float = 0.0, status: str = "") -> dict:
+    """A Response dict with success=False and the reason."""
+    return {"success": False, "message": message, "waveform": [], "sample_time": float(sample_time),
+            "gamma_upper": 0.0, "gamma_lower": 0.0, "nominal_cost": 0.0, "vertex_costs": [],
+            "no_pulse_cost": 0.0, "solver_status": status, "solve_seconds": float(seconds)}
+
+
+def design_pulse(request: PulseRequest, cache: bool = True) -> dict:
+    """Design the pulse of ``request``; a dict of the DesignPulse Response fields (see module doc).
+
+    Bad input, unstable models, infeasible or numerically failed SDPs and certificates that do not
+    verify on the grid all give success=False with the reason; this function does not raise for them.
+    """
+    from ilc_core.pulse import cache as pulse_cache
+    from ilc_core.pulse.design import DesignError, run_design
+
+    t0 = time.perf_counter()
+    try:
+        resolved = request.validate()
+    except PulseRequestError as exc:
+        return failure(f"invalid request: {exc}", seconds=time.perf_counter() - t0)
+    key = pulse_cache.request_key(request) if cache else None
+    if key is not None:
+        hit = pulse_cache.load(key)
+        if hit is not None:
+            return {k: hit[k] for k in RESPONSE_FIELDS}
+    try:
+        result = run_design(resolved)
+    except DesignError as exc:
+        return failure(str(exc), resolved.sample_time, time.perf_counter() - t0, exc.status)
+    response = {k: result[k] for k in RESPONSE_FIELDS}
+    response["solve_seconds"] = time.perf_counter() - t0
+    if key is not None:
+        pulse_cache.store(key, response)
+    return response

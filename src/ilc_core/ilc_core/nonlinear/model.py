@@ -4,7 +4,10 @@
 
 with p(k) known per-step parameters (the reference entering through feedback, the time
 index, ...). The lifted model maps u_l = u(0..n-1-mu) to y_l = y(mu..n-1) (eq. 3.11-3.12).
-The recursion is a CasADi ``mapaccum``, so the graph, its JVP and its VJP are O(n).
+The recursion is a CasADi ``mapaccum``, so the graph, its JVP and its VJP are O(n). The
+dense Jacobian (Newton ILC, test oracle) is the lifted linearisation (eq. 4.13-4.18): the
+per-step Jacobians A(k), B(k), C(k+1) come from one mapped CasADi call and all M impulse
+responses are propagated together, O(n^2 n_x) flops without a symbolic N x N graph.
 """
 
 from __future__ import annotations
@@ -99,6 +102,34 @@ class CasadiLiftedModel(CasadiLiftedMap):
         u_seq = ca.vertcat(u_l, ca.MX.zeros(n_steps - lifting.size))  # u(n-mu..n-2) act after the trial
         _, y_seq = sim(ca.DM(x0), u_seq.T, ca.DM(params.T))  # y(1..n-1)
         super().__init__(lifting, u_l, y_seq[mu - 1 :].T, name=name)
+        self._lin = self._linearisation_map(step, output, n_steps)
+        self._u_seq = lambda u: np.concatenate([u, np.zeros(n_steps - lifting.size)])
+
+    @staticmethod
+    def _linearisation_map(step, output, n_steps):
+        """mapaccum of (x, u, p) -> (x_next, df/dx, df/du, dh/dx at x_next) (eq. 4.15)."""
+        x, u = ca.MX.sym("x", step.size1_in(0)), ca.MX.sym("u", 1)
+        p = ca.MX.sym("p", step.size1_in(2))
+        xn = step(x, u, p)
+        dh = ca.Function("dh", [x], [ca.jacobian(output(x), x)])
+        lin = ca.Function("lin", [x, u, p], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u), dh(xn)])
+        return lin.mapaccum("lin_sim", n_steps)
+
+    def _jacobian(self, u_l):
+        """Dense lifted Jacobian by the linearised recursion (eq. 4.16-4.18), numerator layout."""
+        nx, mu, M = self.x0.size, self.lifting.mu, self.lifting.size
+        _, A, B, C = self._lin(ca.DM(self.x0), self._u_seq(u_l)[None, :], ca.DM(self.params.T))
+        A = np.asarray(A).reshape(nx, -1, nx).transpose(1, 0, 2)  # (steps, nx, nx)
+        B, C = np.asarray(B).T, np.asarray(C).reshape(-1, nx)  # (steps, nx), (steps, nx)
+        J = np.zeros((M, M))
+        S = np.zeros((nx, M))  # d x(k) / d u_l
+        for k in range(A.shape[0]):  # step k: x(k+1) = f(x(k), u(k)), y(k+1) = h(x(k+1))
+            S = A[k] @ S
+            if k < M:
+                S[:, k] += B[k]
+            if k + 1 >= mu:
+                J[k + 1 - mu] = C[k] @ S
+        return J
 
     def simulate(self, u) -> np.ndarray:
         """Full-length model output y(0..n-1) for a full-length input (y(k<mu) from x0)."""

@@ -10,6 +10,7 @@ from sim_plants.plant import PlantSetup
 # name -> "module:attribute" of a PlantSetup subclass (instantiated without arguments).
 PLANTS: dict[str, str] = {
     "lag": "sim_plants.lag.setup:LagSetup",
+    "printhead": "sim_plants.printhead.setup:PrintheadSetup",
 }
 
 

@@ -148,6 +148,15 @@ class AdaptiveQLaw(PDTypeLaw):
         """Number of accepted Q switches."""
         return int(np.count_nonzero(self.switch_accepted))
 
+    def set_state(self, state: dict) -> None:
+        """Load a state; on any error (LawError naming the quantity) the law's state is unchanged."""
+        snapshot = self.get_state()
+        try:
+            super().set_state(state)
+        except Exception:
+            super().set_state(snapshot)
+            raise
+
     def _extra_state(self) -> dict:
         return {"omega": self.omega, "omega_prev": self.omega_prev, "sten_prev": self.sten_prev,
                 "level": self.level, "since_switch": self.since_switch, "switch_trials": self.switch_trials,

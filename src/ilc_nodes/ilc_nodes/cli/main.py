@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 
-from ilc_nodes.cli import experiment
+from ilc_nodes.cli import demo, experiment, log, run
 from ilc_nodes.cli.common import CommandError, not_built
 
 DESCRIPTION = """\
@@ -25,12 +26,17 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     experiment.register(sub)
-    for name, issue, text in (("pulse", 5, "robust actuation pulses for the inkjet channel"),
-                              ("demo", 7, "start plant, learner, pulse server and logger"),
-                              ("run", 7, "start one node (the local `ros2 run`)"),
-                              ("log", 7, "inspect, replay, export and plot MCAP trial logs")):
-        p = sub.add_parser(name, help=text, description=text)
-        p.set_defaults(func=not_built(name, issue))
+    if importlib.util.find_spec("ilc_nodes.cli.pulse") is not None:
+        from ilc_nodes.cli import pulse
+
+        pulse.register(sub)
+    else:
+        text = "robust actuation pulses for the inkjet channel"
+        p = sub.add_parser("pulse", help=text, description=text)
+        p.set_defaults(func=not_built("pulse", 5))
+    demo.register(sub)
+    run.register(sub)
+    log.register(sub)
     return parser
 
 

@@ -1,0 +1,334 @@
+"""rosbag2-compatible MCAP bags, ROS-free: writer, tolerant reader, reindex.
+
+A bag is a directory holding ``<name>_0.mcap`` and ``metadata.yaml`` (rosbag2 version 9,
+storage ``mcap``). The MCAP file has profile ``ros2``, schemas in encoding ``ros2msg`` with
+the full message definition including every dependency (rosbag2's concatenated format:
+the message's own text, then a ``====...`` line, ``MSG: pkg/Name`` and its text, for each
+nested type), channels with message encoding ``cdr`` and ``offered_qos_profiles`` metadata,
+and messages in zstd (or lz4) compressed chunks.
+
+Durability: ``BagWriter.flush()`` closes the open chunk and hands it to the OS, and rewrites
+``metadata.yaml`` (atomic rename) with the counts so far. After SIGKILL the file holds every
+chunk written before; ``read_messages`` reads it up to the last complete chunk, and
+``reindex`` (the local ``ros2 bag reindex``) rewrites it with a summary and footer so that
+strict readers (rosbags, ros2 bag) accept it.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import yaml
+from mcap.exceptions import McapError
+from mcap.records import Channel, Chunk, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import CompressionType, Writer
+
+SEPARATOR = "=" * 80
+BUILTIN_TYPES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
+                 "uint32", "int64", "uint64", "string", "wstring"}
+COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+
+
+# --- message definitions ----------------------------------------------------------------------
+def _msg_file(msgtype: str) -> pathlib.Path:
+    pkg, _, name = msgtype.partition("/msg/")
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        path = pathlib.Path(prefix) / "share" / pkg / "msg" / f"{name}.msg"
+        if path.is_file():
+            return path
+    raise FileNotFoundError(f"no .msg file for {msgtype} on AMENT_PREFIX_PATH")
+
+
+def _field_types(text: str, pkg: str) -> list[str]:
+    """Nested message types (pkg/msg/Name) used by the fields of a .msg text."""
+    out = []
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.split()
+        if len(parts) < 2 or "=" in parts[1]:  # constants: "uint8 NAME=1"
+            continue
+        base = re.sub(r"\[.*?\]$", "", parts[0])
+        base = re.sub(r"<=\d+$", "", base)
+        if base in BUILTIN_TYPES or base.startswith("string<=") or base.startswith("wstring<="):
+            continue
+        if base == "Header":
+            base = "std_msgs/Header"
+        if "/" not in base:
+            base = f"{pkg}/{base}"
+        if "/msg/" not in base:
+            p, n = base.split("/")
+            base = f"{p}/msg/{n}"
+        out.append(base)
+    return out
+
+
+def full_definition(msgtype: str) -> str:
+    """The rosbag2 ``ros2msg`` schema text of ``msgtype`` (e.g. ilc_msgs/msg/Trial) with dependencies."""
+    main = _msg_file(msgtype).read_text()
+    seen, order, stack = {msgtype}, [], [(msgtype, main)]
+    while stack:
+        mtype, text = stack.pop(0)
+        for dep in _field_types(text, mtype.split("/")[0]):
+            if dep not in seen:
+                seen.add(dep)
+                dep_text = _msg_file(dep).read_text()
+                order.append((dep, dep_text))
+                stack.append((dep, dep_text))
+    parts = [main.rstrip("\n")]
+    for dep, text in order:
+        parts.append(f"{SEPARATOR}\nMSG: {dep.replace('/msg/', '/')}\n{text.rstrip(chr(10))}")
+    return "\n".join(parts) + "\n"
+
+
+def qos_yaml(reliability: str = "reliable", durability: str = "volatile", depth: int = 10) -> str:
+    """offered_qos_profiles as rosbag2 stores it in MCAP channel metadata (a YAML string)."""
+    never = {"sec": 9223372036, "nsec": 854775807}
+    return yaml.safe_dump([{"history": "keep_last", "depth": depth, "reliability": reliability,
+                            "durability": durability, "deadline": never, "lifespan": never,
+                            "liveliness": "automatic", "liveliness_lease_duration": never,
+                            "avoid_ros_namespace_conventions": False}], sort_keys=False)
+
+
+# --- writer ---------------------------------------------------------------------------------
+class BagWriter:
+    """Writes raw CDR messages to a rosbag2-compatible MCAP bag directory."""
+
+    def __init__(self, directory, compression: str = "zstd", chunk_size: int = 4 << 20):
+        self.directory = pathlib.Path(directory)
+        if self.directory.exists() and any(self.directory.iterdir()):
+            raise FileExistsError(f"bag directory {self.directory} exists and is not empty")
+        if compression not in COMPRESSION:
+            raise ValueError(f"compression must be one of {', '.join(COMPRESSION)}, got {compression!r}")
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.compression = compression
+        self.file_name = f"{self.directory.name}_0.mcap"
+        self._fh = open(self.directory / self.file_name, "wb")
+        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=COMPRESSION[compression])
+        self._writer.start(profile="ros2", library="ilc_nodes.bag")
+        self._schemas: dict[str, int] = {}
+        self.topics: dict[str, dict] = {}  # topic -> {"id", "type", "qos", "count"}
+        self._channels: dict[int, dict] = {}
+        self.start_ns: int | None = None
+        self.end_ns = 0
+        self.bytes_written = 0
+        self.closed = False
+        self._write_metadata()
+
+    def add_topic(self, topic: str, msgtype: str, offered_qos: str | None = None) -> int:
+        if topic in self.topics:
+            return self.topics[topic]["id"]
+        if msgtype not in self._schemas:
+            self._schemas[msgtype] = self._writer.register_schema(
+                name=msgtype, encoding="ros2msg", data=full_definition(msgtype).encode())
+        qos = offered_qos if offered_qos is not None else qos_yaml()
+        cid = self._writer.register_channel(topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
+                                            metadata={"offered_qos_profiles": qos})
+        entry = {"id": cid, "type": msgtype, "qos": qos, "count": 0}
+        self.topics[topic] = entry
+        self._channels[cid] = entry
+        return cid
+
+    def write(self, channel_id: int, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
+        entry = self._channels[channel_id]
+        self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
+                                 publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+                                 sequence=entry["count"])
+        entry["count"] += 1
+        self.bytes_written += len(data)
+        self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
+        self.end_ns = max(self.end_ns, log_time_ns)
+
+    @property
+    def message_count(self) -> int:
+        return sum(t["count"] for t in self.topics.values())
+
+    def flush(self, sync: bool = False) -> None:
+        """Close the open chunk, write it out, and update metadata.yaml."""
+        self._writer.flush()
+        if sync:
+            os.fsync(self._fh.fileno())
+        self._write_metadata()
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self._writer.finish()
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._fh.close()
+        self.closed = True
+        self._write_metadata()
+
+    def _write_metadata(self) -> None:
+        write_metadata(self.directory, self.file_name, self.start_ns or 0, self.end_ns,
+                       [(t, e["type"], e["qos"], e["count"]) for t, e in self.topics.items()])
+
+
+def write_metadata(directory, file_name: str, start_ns: int, end_ns: int, topics) -> None:
+    """Atomically write a rosbag2 (version 9) metadata.yaml; topics: (name, type, qos_yaml, count)."""
+    duration = max(0, end_ns - start_ns) if start_ns else 0
+    count = sum(t[3] for t in topics)
+    info = {
+        "version": 9,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start_ns},
+        "message_count": count,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": name, "type": mtype, "serialization_format": "cdr",
+                                "offered_qos_profiles": yaml.safe_load(qos) or [], "type_description_hash": ""},
+             "message_count": n} for name, mtype, qos, n in topics],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [file_name],
+        "files": [{"path": file_name, "starting_time": {"nanoseconds_since_epoch": start_ns},
+                   "duration": {"nanoseconds": duration}, "message_count": count}],
+        "custom_data": {"writer": "ilc_nodes.trial_logger"},
+        "ros_distro": "kilted",
+    }
+    directory = pathlib.Path(directory)
+    tmp = directory / ".metadata.yaml.tmp"
+    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
+    os.replace(tmp, directory / "metadata.yaml")
+
+
+# --- reading ----------------------------------------------------------------------------------
+@dataclass
+class BagMessage:
+    topic: str
+    msgtype: str
+    log_time: int
+    publish_time: int
+    data: bytes
+
+
+@dataclass
+class ReadResult:
+    messages: list[BagMessage]
+    schemas: dict[str, str]          # msgtype -> definition text
+    topics: dict[str, tuple]         # topic -> (msgtype, qos_yaml)
+    complete: bool                   # the file ended with a proper footer
+    error: str = ""                  # why reading stopped early (truncated file)
+
+
+def mcap_path(path) -> pathlib.Path:
+    """The .mcap file of a bag directory (or the file itself)."""
+    path = pathlib.Path(path)
+    if path.is_dir():
+        files = sorted(path.glob("*.mcap"))
+        if not files:
+            raise FileNotFoundError(f"no .mcap file in {path}")
+        return files[0]
+    return path
+
+
+def iter_records(path) -> Iterator:
+    """MCAP records of a file, chunk contents expanded, stopping quietly at a truncated tail.
+
+    Yields records; the last item may be an ``McapError``/``EOFError`` describing the truncation.
+    """
+    with open(mcap_path(path), "rb") as fh:
+        reader = StreamReader(fh, skip_magic=False, emit_chunks=True)
+        try:
+            for record in reader.records:
+                if isinstance(record, Chunk):
+                    yield from breakup_chunk(record, validate_crc=True)
+                else:
+                    yield record
+        except (McapError, EOFError, ValueError, KeyError, OSError, RuntimeError) as exc:
+            yield exc
+
+
+def read_bag(path) -> ReadResult:
+    """Every message of a bag up to the last complete chunk (no deserialisation)."""
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    messages: list[BagMessage] = []
+    complete, error = False, ""
+    from mcap.records import Footer
+
+    for rec in iter_records(path):
+        if isinstance(rec, Exception):
+            error = f"{type(rec).__name__}: {rec}" or "truncated"
+            break
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            channels[rec.id] = rec
+        elif isinstance(rec, Message):
+            ch = channels[rec.channel_id]
+            messages.append(BagMessage(ch.topic, schemas[ch.schema_id].name, rec.log_time, rec.publish_time,
+                                       bytes(rec.data)))
+        elif isinstance(rec, Footer):
+            complete = True
+    return ReadResult(messages,
+                      {s.name: s.data.decode() for s in schemas.values()},
+                      {c.topic: (schemas[c.schema_id].name, c.metadata.get("offered_qos_profiles", ""))
+                       for c in channels.values()},
+                      complete, error)
+
+
+def reindex(directory, compression: str = "zstd") -> ReadResult:
+    """Rewrite a bag (e.g. after SIGKILL) from everything readable: summary, footer, metadata.yaml.
+
+    The original file is replaced atomically; returns what was read.
+    """
+    directory = pathlib.Path(directory)
+    src = mcap_path(directory)
+    result = read_bag(src)
+    tmp = src.with_name(src.name + ".reindex")
+    with open(tmp, "wb") as fh:
+        w = Writer(fh, compression=COMPRESSION[compression])
+        w.start(profile="ros2", library="ilc_nodes.bag reindex")
+        sids, cids, counts = {}, {}, {}
+        for mtype, text in result.schemas.items():
+            sids[mtype] = w.register_schema(name=mtype, encoding="ros2msg", data=text.encode())
+        for topic, (mtype, qos) in result.topics.items():
+            cids[topic] = w.register_channel(topic=topic, message_encoding="cdr", schema_id=sids[mtype],
+                                             metadata={"offered_qos_profiles": qos})
+            counts[topic] = 0
+        for m in result.messages:
+            w.add_message(channel_id=cids[m.topic], log_time=m.log_time, data=m.data, publish_time=m.publish_time,
+                          sequence=counts[m.topic])
+            counts[m.topic] += 1
+        w.finish()
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, src)
+    times = [m.log_time for m in result.messages]
+    write_metadata(directory, src.name, min(times) if times else 0, max(times) if times else 0,
+                   [(t, mt, q, counts[t]) for t, (mt, q) in result.topics.items()])
+    return result
+
+
+def is_bag(path) -> bool:
+    path = pathlib.Path(path)
+    return path.is_dir() and (path / "metadata.yaml").is_file() or path.suffix == ".mcap"
+
+
+def deserializer():
+    """A function (msgtype, data) -> ROS message using rclpy's serialisation (needs the ROS env)."""
+    import importlib
+
+    from rclpy.serialization import deserialize_message
+
+    cache: dict[str, type] = {}
+
+    def decode(msgtype: str, data: bytes):
+        if msgtype not in cache:
+            pkg, kind, name = msgtype.split("/")
+            cache[msgtype] = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+        return deserialize_message(data, cache[msgtype])
+
+    return decode
+
+
+__all__ = ["BagWriter", "BagMessage", "ReadResult", "full_definition", "qos_yaml", "read_bag", "reindex",
+           "deserializer", "is_bag", "mcap_path", "write_metadata"]

@@ -1,0 +1,128 @@
+"""Starting nodes as separate processes: the local stand-in for `ros2 run` / `ros2 launch`.
+
+ROS-free. A node is started from its ros2-run-compatible executable in the colcon install
+tree (install/<pkg>/lib/<pkg>/<exe>) when it exists, else through its Python entry point.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import random
+import signal
+import subprocess
+import sys
+
+# executable -> (package, module, function)
+NODES = {
+    "plant": ("sim_plants", "sim_plants.nodes.plant_node", "main"),
+    "printhead": ("sim_plants", "sim_plants.nodes.plant_node", "printhead_main"),
+    "ejet": ("sim_plants", "sim_plants.nodes.plant_node", "ejet_main"),
+    "murd": ("sim_plants", "sim_plants.nodes.plant_node", "murd_main"),
+    "inkjet_channel": ("sim_plants", "sim_plants.nodes.plant_node", "inkjet_channel_main"),
+    "learner": ("ilc_nodes", "ilc_nodes.learner_node", "main"),
+    "pulse_server": ("ilc_nodes", "ilc_nodes.pulse_server_node", "main"),
+    "trial_logger": ("ilc_nodes", "ilc_nodes.trial_logger_node", "main"),
+    "replay": ("ilc_nodes", "ilc_nodes.replay_node", "main"),
+}
+
+
+def install_prefix() -> pathlib.Path | None:
+    root = os.environ.get("ILC_ROOT")
+    candidates = [pathlib.Path(root) / "ros2_ws" / "install"] if root else []
+    candidates.append(pathlib.Path(__file__).resolve().parents[3] / "ros2_ws" / "install")
+    for c in candidates:
+        if c.is_dir():
+            return c
+    return None
+
+
+def node_command(name: str) -> list[str]:
+    """argv that starts node ``name`` (see NODES)."""
+    if name not in NODES:
+        raise KeyError(f"unknown node {name!r}; nodes: {', '.join(sorted(NODES))}")
+    pkg, module, func = NODES[name]
+    prefix = install_prefix()
+    if prefix is not None:
+        exe = prefix / pkg / "lib" / pkg / name
+        if exe.is_file() and os.access(exe, os.X_OK):
+            return [sys.executable, str(exe)]
+    return [sys.executable, "-c", f"import sys; from {module} import {func}; sys.exit({func}())"]
+
+
+def ros_args(namespace: str = "", params: dict | None = None, name: str = "") -> list[str]:
+    """--ros-args for a node: namespace, node name, parameters (bool/int/float/str/list)."""
+    out = ["--ros-args"]
+    if namespace:
+        out += ["-r", f"__ns:={namespace}"]
+    if name:
+        out += ["-r", f"__node:={name}"]
+    for key, value in (params or {}).items():
+        if isinstance(value, bool):
+            text = "true" if value else "false"
+        elif isinstance(value, float):
+            text = repr(value)
+        elif isinstance(value, (list, tuple)):
+            text = "[" + ",".join(f"'{v}'" if isinstance(v, str) else str(v) for v in value) + "]"
+        elif isinstance(value, str):
+            text = "'" + value.replace("'", "''") + "'"  # a YAML string, whatever it looks like
+        else:
+            text = str(value)
+        out += ["-p", f"{key}:={text}"]
+    return out
+
+
+def local_env(domain_id: int | None = None) -> dict:
+    """Environment for child nodes: localhost discovery unless the user chose otherwise, a domain id."""
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONUNBUFFERED"] = "1"
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    elif "ROS_DOMAIN_ID" not in env:
+        env["ROS_DOMAIN_ID"] = str(random.randint(1, 100))
+    return env
+
+
+class Graph:
+    """Processes started together and stopped together (SIGINT, then SIGKILL after a timeout)."""
+
+    def __init__(self, env: dict, log_dir: pathlib.Path | None = None):
+        self.env = env
+        self.log_dir = log_dir
+        self.procs: list[tuple[str, subprocess.Popen]] = []
+
+    def start(self, label: str, node: str, args: list[str]) -> subprocess.Popen:
+        out = subprocess.DEVNULL
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            out = open(self.log_dir / f"{label.replace('/', '_')}.log", "w")
+        p = subprocess.Popen(node_command(node) + args, env=self.env, stdout=out, stderr=subprocess.STDOUT,
+                             start_new_session=True)
+        if out is not subprocess.DEVNULL:
+            out.close()
+        self.procs.append((label, p))
+        return p
+
+    def dead(self) -> list[str]:
+        return [f"{label} (exit {p.returncode})" for label, p in self.procs if p.poll() is not None]
+
+    def stop(self, label_order: list[str] | None = None, timeout: float = 10.0) -> dict:
+        """Stop processes (in ``label_order`` first, then the rest in reverse start order)."""
+        order = [x for x in self.procs if label_order and x[0] in label_order]
+        order.sort(key=lambda x: label_order.index(x[0]) if label_order else 0)
+        order += [x for x in reversed(self.procs) if x not in order]
+        codes = {}
+        for label, p in order:
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+                try:
+                    p.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
+                    p.wait(5)
+            codes[label] = p.returncode
+        return codes

@@ -1,0 +1,148 @@
+"""Trial-log analysis, ROS-free apart from CDR decoding: summaries, CSV export, plots.
+
+Works on the bags of ilc_nodes.trial_logger (read tolerantly, so a bag cut short by SIGKILL
+is analysed up to its last complete chunk).
+"""
+
+from __future__ import annotations
+
+import csv
+import pathlib
+from collections import defaultdict
+
+import numpy as np
+
+from ilc_core.metrics import trial_metrics
+from ilc_nodes.bag import deserializer, read_bag
+
+TRIAL = "ilc_msgs/msg/Trial"
+STATUS = "ilc_msgs/msg/LearningStatus"
+FEEDFORWARD = "ilc_msgs/msg/Feedforward"
+
+
+def load(path) -> dict:
+    """{'result': ReadResult, 'trials': {topic: [msg...]}, 'status': {topic: [msg...]}, 'counts': {...}}."""
+    result = read_bag(path)
+    decode = deserializer()
+    trials, status, counts = defaultdict(list), defaultdict(list), defaultdict(int)
+    for m in result.messages:
+        counts[m.topic] += 1
+        if m.msgtype == TRIAL:
+            trials[m.topic].append(decode(m.msgtype, m.data))
+        elif m.msgtype == STATUS:
+            status[m.topic].append(decode(m.msgtype, m.data))
+    for topic in trials:  # one row per trial index (transient-local history can repeat a trial)
+        seen = {}
+        for msg in trials[topic]:
+            seen.setdefault(int(msg.trial), msg)
+        trials[topic] = [seen[k] for k in sorted(seen)]
+    return {"result": result, "trials": dict(trials), "status": dict(status), "counts": dict(counts)}
+
+
+def signals(msg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return (np.frombuffer(msg.reference, dtype=np.float64), np.frombuffer(msg.input, dtype=np.float64),
+            np.frombuffer(msg.output, dtype=np.float64))
+
+
+def info(path) -> dict:
+    data = load(path)
+    res = data["result"]
+    out = {"path": str(path), "complete": res.complete, "truncated_reason": res.error,
+           "message_count": len(res.messages),
+           "topics": [{"topic": t, "type": mt, "count": data["counts"].get(t, 0)} for t, (mt, _) in res.topics.items()],
+           "plants": []}
+    for topic, msgs in data["trials"].items():
+        rows = []
+        for msg in msgs:
+            r, u, y = signals(msg)
+            rows.append({"trial": int(msg.trial), **trial_metrics(r, y), "stale": bool(msg.stale),
+                         "feedforward_trial": int(msg.feedforward_trial), "n": int(r.size)})
+        out["plants"].append({"topic": topic, "plant": msgs[0].plant if msgs else "", "trials": rows})
+    return out
+
+
+def export_csv(path, directory) -> list[str]:
+    """Per Trial topic: <name>_trials.csv (metrics per trial) and <name>_signals.csv (all samples)."""
+    directory = pathlib.Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    data = load(path)
+    written = []
+    for topic, msgs in data["trials"].items():
+        stem = topic.strip("/").replace("/", "_") or "trial"
+        summary = directory / f"{stem}_trials.csv"
+        with open(summary, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["trial", "nrmse", "rms", "max_abs", "stale", "feedforward_trial"])
+            for msg in msgs:
+                r, _, y = signals(msg)
+                m = trial_metrics(r, y)
+                w.writerow([msg.trial, repr(m["nrmse"]), repr(m["rms"]), repr(m["max_abs"]), int(msg.stale),
+                            msg.feedforward_trial])
+        sig = directory / f"{stem}_signals.csv"
+        with open(sig, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["trial", "k", "t", "reference", "input", "output"])
+            for msg in msgs:
+                r, u, y = signals(msg)
+                for k in range(r.size):
+                    w.writerow([msg.trial, k, repr(k * msg.sample_time), repr(r[k]), repr(u[k]), repr(y[k])])
+        written += [str(summary), str(sig)]
+    for topic, msgs in data["status"].items():
+        stem = topic.strip("/").replace("/", "_")
+        f = directory / f"{stem}.csv"
+        with open(f, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["trial", "law", "nrmse", "error_rms", "error_max", "update_seconds", "state", "message"])
+            for s in msgs:
+                w.writerow([s.trial, s.law, repr(s.nrmse), repr(s.error_rms), repr(s.error_max),
+                            repr(s.update_seconds), s.state, s.message])
+        written.append(str(f))
+    return written
+
+
+def plot(path, output, trials: list[int] | None = None, topic: str | None = None) -> str:
+    """PNG: error norm vs trial (log scale) for every plant, and input/output overlays of chosen trials."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = load(path)
+    topics = [topic] if topic else sorted(data["trials"])
+    if not topics or not all(data["trials"].get(t) for t in topics):
+        raise ValueError(f"no Trial messages in {path}" + (f" on {topic}" if topic else ""))
+    main = data["trials"][topics[0]]
+    indices = [int(m.trial) for m in main]
+    chosen = trials if trials else sorted({indices[0], indices[len(indices) // 2], indices[-1]})
+    missing = [k for k in chosen if k not in indices]
+    if missing:
+        raise ValueError(f"trial(s) {missing} not in the log (it has {indices[0]}..{indices[-1]})")
+    fig, axes = plt.subplots(3, 1, figsize=(9, 10), constrained_layout=True)
+    ax = axes[0]
+    for t in topics:
+        rows = [(int(m.trial), trial_metrics(*signals(m)[::2])) for m in data["trials"][t]]
+        ax.semilogy([k for k, _ in rows], [max(m["nrmse"], 1e-300) for _, m in rows], "o-", label=f"{t} NRMSE")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("NRMSE = RMS(r - y) / RMS(r)")
+    ax.set_title(f"error norm vs trial ({main[0].plant})")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    by_trial = {int(m.trial): m for m in main}
+    r0 = signals(by_trial[chosen[0]])[0]
+    t_axis = np.arange(r0.size) * main[0].sample_time
+    axes[1].plot(t_axis, r0, "k--", lw=1.5, label="reference r")
+    for k in chosen:
+        r, u, y = signals(by_trial[k])
+        axes[1].plot(t_axis, y, lw=1, label=f"output y, trial {k}")
+        axes[2].plot(t_axis, u, lw=1, label=f"input u, trial {k}")
+    axes[1].set_ylabel("output")
+    axes[1].set_title(f"output overlays ({topics[0]})")
+    axes[2].set_ylabel("input")
+    axes[2].set_xlabel("time in trial [s]")
+    axes[2].set_title("applied input overlays")
+    for a in axes[1:]:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8)
+    fig.savefig(output, dpi=110)
+    plt.close(fig)
+    return str(output)

@@ -1,0 +1,61 @@
+"""DesignPulse request/response <-> ilc_core.pulse.request (ROS-free: works on any object with the fields)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+REQUEST_FIELDS = ("method", "plant_preset", "numerator", "denominator", "vertex_count", "vertex_numerators",
+                  "vertex_denominators", "sample_time", "reference", "reference_order", "pulse_length",
+                  "voltage_limit")
+ARRAY_RESPONSE_FIELDS = ("waveform", "vertex_costs")
+
+
+def to_pulse_request(msg):
+    """A PulseRequest from a DesignPulse.Request (flat row-major vertices reshaped by vertex_count)."""
+    from ilc_core.pulse.request import PulseRequest, PulseRequestError
+
+    vcount = int(msg.vertex_count)
+    vnum, vden = list(msg.vertex_numerators), list(msg.vertex_denominators)
+    if vcount:
+        for name, flat, width in (("vertex_numerators", vnum, len(msg.numerator)),
+                                  ("vertex_denominators", vden, len(msg.denominator))):
+            if width == 0 or len(flat) != vcount * width:
+                raise PulseRequestError(f"{name} has {len(flat)} values, expected vertex_count x {width} = "
+                                        f"{vcount * width}")
+        vnum = np.asarray(vnum, dtype=float).reshape(vcount, -1).tolist()
+        vden = np.asarray(vden, dtype=float).reshape(vcount, -1).tolist()
+    elif vnum or vden:
+        raise PulseRequestError("vertex_numerators/vertex_denominators given but vertex_count is 0")
+    return PulseRequest(method=str(msg.method), plant_preset=str(msg.plant_preset), numerator=list(msg.numerator),
+                        denominator=list(msg.denominator), vertex_numerators=vnum, vertex_denominators=vden,
+                        sample_time=float(msg.sample_time), reference=list(msg.reference),
+                        reference_order=int(msg.reference_order), pulse_length=int(msg.pulse_length),
+                        voltage_limit=float(msg.voltage_limit))
+
+
+def fill_response(result: dict, response):
+    """Copy a design_pulse result dict into a DesignPulse.Response (non-finite scalars -> NaN-safe)."""
+    response.success = bool(result.get("success", False))
+    response.message = str(result.get("message", ""))
+    response.waveform = [float(x) for x in result.get("waveform", []) or []]
+    response.vertex_costs = [float(x) for x in result.get("vertex_costs", []) or []]
+    for name in ("sample_time", "gamma_upper", "gamma_lower", "nominal_cost", "no_pulse_cost", "solve_seconds"):
+        v = result.get(name, 0.0)
+        setattr(response, name, float(v) if v is not None else math.nan)
+    response.solver_status = str(result.get("solver_status", ""))
+    return response
+
+
+def response_dict(response) -> dict:
+    """A DesignPulse.Response as the JSON object of `ilc pulse design --json` (lists, floats)."""
+    out = {
+        "success": bool(response.success), "message": response.message, "waveform": list(response.waveform),
+        "sample_time": response.sample_time, "gamma_upper": response.gamma_upper,
+        "gamma_lower": response.gamma_lower, "nominal_cost": response.nominal_cost,
+        "vertex_costs": list(response.vertex_costs), "no_pulse_cost": response.no_pulse_cost,
+        "status": response.solver_status, "solver_status": response.solver_status,
+        "solve_seconds": response.solve_seconds,
+    }
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}

@@ -1,0 +1,110 @@
+"""Replay node: republishes a trial log's raw CDR messages on their recorded topics.
+
+Parameters: bag (directory or .mcap), rate (speed factor of the recorded timing; 0 = as fast as
+possible), step (publish one trial at a time: the next one on Enter or on a ~/step
+std_srvs/Trigger call), prefix (namespace prepended to every topic, '' = the recorded ones).
+The node exits when the log is exhausted.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from ilc_nodes.bag import read_bag
+from ilc_nodes.trial_logger_node import subscription_qos
+
+
+class ReplayNode(Node):
+    def __init__(self):
+        super().__init__("replay")
+        from std_srvs.srv import Trigger
+
+        import ilc_msgs.msg
+
+        p = self.declare_parameter
+        self.path = p("bag", "").value
+        self.rate = float(p("rate", 1.0).value)
+        self.step = bool(p("step", False).value)
+        prefix = p("prefix", "").value.rstrip("/")
+        if not self.path:
+            raise ValueError("parameter bag is required")
+        if self.rate < 0:
+            raise ValueError(f"rate must be >= 0, got {self.rate}")
+        self.log = read_bag(self.path)
+        self.pubs = {}
+        for topic, (msgtype, _) in self.log.topics.items():
+            cls = getattr(ilc_msgs.msg, msgtype.rsplit("/", 1)[1])
+            self.pubs[topic] = self.create_publisher(cls, prefix + topic, subscription_qos(msgtype))
+        self._go = threading.Semaphore(0)
+        self.create_service(Trigger, "~/step", self._on_step)
+        self.done = threading.Event()
+        self.get_logger().info(f"replaying {len(self.log.messages)} messages from {self.path}"
+                               + (" step by step" if self.step else f" at rate {self.rate:g}"))
+
+    def _on_step(self, request, response):
+        self._go.release()
+        response.success = True
+        response.message = "next trial"
+        return response
+
+    def _stdin(self):
+        for _ in sys.stdin:
+            self._go.release()
+
+    def play(self):
+        if self.step and sys.stdin and sys.stdin.isatty():
+            threading.Thread(target=self._stdin, daemon=True).start()
+        time.sleep(1.0)  # let subscribers match
+        t0_log = self.log.messages[0].log_time if self.log.messages else 0
+        t0 = time.monotonic()
+        for m in self.log.messages:
+            if not rclpy.ok():
+                break
+            if self.step and m.msgtype == "ilc_msgs/msg/Trial":
+                print("replay: press Enter (or call ~/step) for the next trial", file=sys.stderr, flush=True)
+                while not self._go.acquire(timeout=0.2):
+                    if not rclpy.ok():
+                        return
+            elif not self.step and self.rate > 0:
+                delay = (m.log_time - t0_log) / 1e9 / self.rate - (time.monotonic() - t0)
+                if delay > 0:
+                    time.sleep(delay)
+            self.pubs[m.topic].publish(m.data)
+        time.sleep(0.5)
+        self.get_logger().info("replay finished")
+        self.done.set()
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = ReplayNode()
+        player = threading.Thread(target=node.play, daemon=True)
+        player.start()
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(node)
+        while rclpy.ok() and not node.done.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, OSError) as exc:
+        print(f"replay: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    sys.exit(code)
+
+
+if __name__ == "__main__":
+    main()

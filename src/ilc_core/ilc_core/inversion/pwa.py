@@ -243,13 +243,25 @@ class PWAModel:
     def simulate(self, u, x0=None):
         """States x_0..x_K, outputs y_0..y_K and locations q_0..q_{K-1} for the input u_0..u_{K-1}."""
         u = as_trial_vector("PWA model input", u, self.steps)
-        x = np.zeros((self.steps + 1, self.n_states))
+        K = self.steps
+        x = np.zeros((K + 1, self.n_states))
         if x0 is not None:
             x[0] = x0
-        q = np.empty(self.steps, dtype=np.int64)
-        for k in range(self.steps):
-            q[k] = self.location(x[k])
-            x[k + 1] = self.A[q[k]] @ x[k] + self.B[q[k]] * u[k] + self.F[q[k], k]
+        q = np.empty(K, dtype=np.int64)
+        # optimistic runs: assume the current location holds, scan a chunk, keep it up to the
+        # first state whose location differs (the chunk doubles while no switch occurs)
+        k, chunk = 0, 4 * _BLOCK
+        while k < K:
+            loc = self.location(x[k])
+            end = min(K, k + chunk)
+            xs = lti_scan(self.A[loc], self.B[loc] * u[k:end, None] + self.F[loc, k:end], x[k])
+            later = self.locations_of(xs[1 : end - k]) if end - k > 1 else np.empty(0, dtype=np.int64)
+            moved = np.flatnonzero(later != loc)
+            stop = k + 1 + int(moved[0]) if moved.size else end
+            x[k + 1 : stop + 1] = xs[1 : stop - k + 1]
+            q[k:stop] = loc
+            chunk = chunk * 2 if not moved.size else 4 * _BLOCK
+            k = stop
         return x, x @ self.C + self.G, q
 
 

@@ -108,10 +108,12 @@ class TruthLoop:
         Draw process and measurement noise (sigma from params.yaml); False for a noise-free run.
     encoder : bool
         Round the position to the encoder grid before the measurement noise is added.
+    gain_scale : float
+        Factor on the truth plant gain (``--model-error`` E gives 1 + E; 1 is Table 5.1).
     """
 
-    def __init__(self, noise: bool = True, encoder: bool = True):
-        col = PARAMS["truth"]
+    def __init__(self, noise: bool = True, encoder: bool = True, gain_scale: float = 1.0):
+        col = dict(PARAMS["truth"], gain=float(PARAMS["truth"]["gain"]) * gain_scale)
         self.plant, self.ctrl = plant(col), controller(col)
         nz = PARAMS["noise"]
         self.process_std = float(nz["process_std"]) if noise else 0.0

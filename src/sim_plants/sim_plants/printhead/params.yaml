@@ -29,12 +29,13 @@ rate_ratio: 2                         # truth samples per control sample (decima
 reference:
   n_samples: 1999
   lead: 0.20                          # [s] leading zeros (about the closed-loop settling time)
-  move: 0.40                          # [s] duration of each minimum-jerk move
+  move: 0.50                          # [s] duration of each minimum-jerk move
   dwell: 0.30                         # [s] hold at the far end
-  stroke: 0.20                        # [m] travel on the 0.3 m rail
+  stroke: 0.25                        # [m] travel on the 0.3 m rail
 # Filtered law (5.81)
 edge_mask: 35                         # samples zeroed at each end of the lifted ILC output
 # Learning gains tuned by the dissertation's rule (largest whole number with monotone NRMSE
-# decrease over 9 trials or NRMSE < 5e-4), found by `python -m sim_plants.printhead.tuning`.
-gradient_gain: 4255                   # placeholder until tuned (dissertation value)
-ptype_gain: 27                        # [V/m] placeholder until tuned (dissertation value)
+# decrease over 9 trials or NRMSE < 5e-4), seed 0, surrogate reference, found by
+# `python -m sim_plants.printhead.reproduction` (dissertation: 4255 and 27 V/m).
+gradient_gain: 3989                   # gamma of (5.82), dimensionless as in the source
+ptype_gain: 28                        # [V/m] P of (5.85)

@@ -10,6 +10,9 @@ from sim_plants.plant import PlantSetup
 # name -> "module:attribute" of a PlantSetup subclass (instantiated without arguments).
 PLANTS: dict[str, str] = {
     "lag": "sim_plants.lag.setup:LagSetup",
+    "cart-pendulum": "sim_plants.cart_pendulum.setup:CartPendulumSetup",
+    "msd": "sim_plants.msd.setup:MsdSetup",
+    "lti-nmp": "sim_plants.lti_nmp.setup:LtiNmpSetup",
     "printhead": "sim_plants.printhead.setup:PrintheadSetup",
 }
 

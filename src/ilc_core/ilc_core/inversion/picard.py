@@ -46,11 +46,19 @@ def _linearisation(f_eta: ca.Function, n_eta: int, n_y: int, p0: np.ndarray) -> 
     return np.asarray(jac(np.zeros(n_eta), y_dag))
 
 
+def _sx(f: ca.Function) -> ca.Function:
+    """The per-step function as SX (fast virtual machine) when it can be expanded."""
+    try:
+        return f.expand()
+    except RuntimeError:
+        return f
+
+
 def _linear_scan(A: np.ndarray, W, reverse: bool):
     """Columns of x(k+1) = A x(k) + W(:, k) from x = 0 (a CasADi mapaccum), in scan order."""
     n, m = A.shape[0], W.shape[1]
     x, w = ca.MX.sym("x", n), ca.MX.sym("w", n)
-    scan = ca.Function("lin", [x, w], [ca.mtimes(ca.DM(A), x) + w]).mapaccum("scan", m)
+    scan = _sx(ca.Function("lin", [x, w], [ca.mtimes(ca.DM(A), x) + w])).mapaccum("scan", m)
     cols = list(range(m - 1, -1, -1)) if reverse else list(range(m))
     return scan(ca.DM.zeros(n), W[:, cols])
 
@@ -111,11 +119,11 @@ class PicardStableInverse(CasadiLiftedMap):
         for _ in range(self.m_final):
             eta_t = self._picard_step(f_eta, eta_t, preview, P)
         eta = ca.mtimes(ca.DM(self.dich.V), eta_t)
-        u = f_u.map(M)(eta, preview, P).T
+        u = _sx(f_u).map(M)(eta, preview, P).T
         super().__init__(lifting, y_l, u, name=self.name)
         self._guard = None
         if guard is not None:
-            self._guard = ca.Function("guard", [y_l], [ca.mmin(guard.map(M)(eta, preview, P))])
+            self._guard = ca.Function("guard", [y_l], [ca.mmin(_sx(guard).map(M)(eta, preview, P))])
 
     @staticmethod
     def _preview(y_l, mu, M):
@@ -131,7 +139,7 @@ class PicardStableInverse(CasadiLiftedMap):
         eta_sym, Y, p = ca.MX.sym("e", n), ca.MX.sym("Y", preview.shape[0]), ca.MX.sym("p", P.shape[0])
         f_t = ca.Function("f_tilde", [eta_sym, Y, p],
                           [ca.mtimes(V_inv, f_eta(ca.mtimes(V, eta_sym), Y, p)) - ca.mtimes(ca.DM(d.A_tilde), eta_sym)])
-        W = f_t.map(M)(eta_t, preview, P)  # w(j), j = 0..M-1
+        W = _sx(f_t).map(M)(eta_t, preview, P)  # w(j), j = 0..M-1
         rows = []
         if ns:
             s = _linear_scan(d.A_s, W[:ns, : M - 1], reverse=False)  # s(1..M-1)

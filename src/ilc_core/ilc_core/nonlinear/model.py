@@ -27,6 +27,14 @@ def _step_with_output(step: ca.Function, output: ca.Function) -> ca.Function:
     return ca.Function("step_y", [x, u, p], [xn, output(xn)])
 
 
+def _sx(f: ca.Function) -> ca.Function:
+    """The per-step function as SX (fast virtual machine) when it can be expanded."""
+    try:
+        return f.expand()
+    except RuntimeError:
+        return f
+
+
 def _check_step(step: ca.Function, output: ca.Function, x0: np.ndarray) -> None:
     if step.n_in() != 3 or step.n_out() != 1:
         raise ValueError("step must be a casadi.Function (x, u, p) -> x_next")
@@ -38,29 +46,39 @@ def _check_step(step: ca.Function, output: ca.Function, x0: np.ndarray) -> None:
 
 def find_relative_degree(step: ca.Function, output: ca.Function, x0, params=None, max_degree: int | None = None,
                          tol: float = 1e-12) -> int:
-    """Smallest mu >= 1 with y(mu) depending on u(0) (structurally, and numerically at x0, u = 0).
+    """Smallest mu >= 1 with d y(mu) / d u(0) != 0 (eq. 3.9-3.10: the Jacobian's diagonal).
+
+    The derivative is evaluated from x0 at u = 0 and at three pseudo-random input sequences, so
+    a dependence that is only structural (e.g. u in a selector's argument with a zero
+    coefficient, whose derivative is 0 almost everywhere) does not count.
 
     Raises
     ------
     RelativeDegreeError
-        If no such mu <= max_degree (default n_x + 1) exists, or the dependence is
-        structural only (d y(mu) / d u(0) = 0 at the nominal point).
+        If no such mu <= max_degree (default n_x + 1) exists, or the derivative vanishes at
+        the nominal point u = 0 but not elsewhere (the model is singular there).
     """
     x0 = np.asarray(x0, dtype=np.float64).ravel()
     n_p = step.size1_in(2)
     max_degree = x0.size + 1 if max_degree is None else int(max_degree)
     params = np.zeros((max_degree, n_p)) if params is None else np.asarray(params, dtype=np.float64)
     u = [ca.MX.sym(f"u{k}") for k in range(max_degree)]
+    points = [np.zeros(max_degree), *np.random.default_rng(0).standard_normal((3, max_degree))]
     x = ca.MX(ca.DM(x0))
     for mu in range(1, min(max_degree, params.shape[0]) + 1):
         x = step(x, u[mu - 1], ca.DM(params[mu - 1]))
         y = output(x)
-        if ca.depends_on(y, u[0]):
-            dy = float(ca.Function("d", u, [ca.jacobian(y, u[0])])(*np.zeros(max_degree)))
-            if not np.isfinite(dy) or abs(dy) <= tol:
-                raise RelativeDegreeError(
-                    f"y({mu}) depends on u(0) structurally but d y({mu})/d u(0) = {dy:g} at the nominal point")
+        if not ca.depends_on(y, u[0]):
+            continue
+        d = ca.Function("d", u, [ca.jacobian(y, u[0])])
+        dy = np.array([float(d(*pt)) for pt in points])
+        if not np.all(np.isfinite(dy)):
+            raise RelativeDegreeError(f"d y({mu})/d u(0) is not finite near the nominal point")
+        if abs(dy[0]) > tol:
             return mu
+        if np.any(np.abs(dy[1:]) > tol):
+            raise RelativeDegreeError(f"d y({mu})/d u(0) = 0 at the nominal point u = 0 but not elsewhere: "
+                                      "the model is singular there")
     raise RelativeDegreeError(f"no relative degree <= {max_degree}: the output never depends on the input")
 
 
@@ -98,7 +116,7 @@ class CasadiLiftedModel(CasadiLiftedMap):
         lifting = Lifting(int(n_samples), mu)
         self.step, self.output, self.x0, self.params = step, output, x0, params
         u_l = ca.MX.sym("u", lifting.size)
-        sim = _step_with_output(step, output).mapaccum("sim", n_steps)
+        sim = _sx(_step_with_output(step, output)).mapaccum("sim", n_steps)
         u_seq = ca.vertcat(u_l, ca.MX.zeros(n_steps - lifting.size))  # u(n-mu..n-2) act after the trial
         _, y_seq = sim(ca.DM(x0), u_seq.T, ca.DM(params.T))  # y(1..n-1)
         super().__init__(lifting, u_l, y_seq[mu - 1 :].T, name=name)
@@ -113,7 +131,7 @@ class CasadiLiftedModel(CasadiLiftedMap):
         xn = step(x, u, p)
         dh = ca.Function("dh", [x], [ca.jacobian(output(x), x)])
         lin = ca.Function("lin", [x, u, p], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u), dh(xn)])
-        return lin.mapaccum("lin_sim", n_steps)
+        return _sx(lin).mapaccum("lin_sim", n_steps)
 
     def _jacobian(self, u_l):
         """Dense lifted Jacobian by the linearised recursion (eq. 4.16-4.18), numerator layout."""

@@ -1,0 +1,145 @@
+"""PWA explicit and stable inversion (Spiegel Cor. 5.2.1, Thm 5.3, Thm 5.4; extraction §2.6-2.7, §3.5).
+
+The printhead control model uses the surrogate reference of sim_plants/printhead/params.yaml
+(the dissertation's Fig. 5.4 has no formula); the dissertation's inverse check is 1e-7 NRMSE
+on its own reference, accepted here as < 1e-6 (extraction A38).
+"""
+
+import numpy as np
+import pytest
+from scipy.signal import zpk2ss
+
+from ilc_core.inversion.pwa import (
+    PWAExplicitInverse,
+    PWAInverseError,
+    PWALiftedModel,
+    PWAModel,
+    PWAStableInverse,
+    decoupling_transform,
+    lti_scan,
+)
+from sim_plants.printhead.models import control_model
+from sim_plants.printhead.rates import downsample
+from sim_plants.printhead.setup import PrintheadSetup
+
+
+@pytest.fixture(scope="module")
+def printhead():
+    r = downsample(PrintheadSetup().default_reference(), 2)
+    model = control_model(r)
+    return r, model, PWAStableInverse(model), PWALiftedModel(model)
+
+
+def test_lti_scan_matches_stepwise_recursion():
+    rng = np.random.default_rng(4)
+    A = rng.standard_normal((5, 5))
+    A *= 0.9 / np.max(np.abs(np.linalg.eigvals(A)))
+    for shape in ((1000, 5), (77, 5, 3), (10, 5)):
+        g = rng.standard_normal(shape)
+        x0 = rng.standard_normal(shape[1:])
+        ref = [x0]
+        for k in range(shape[0]):
+            ref.append(A @ ref[-1] + g[k])
+        np.testing.assert_allclose(lti_scan(A, g, x0), np.array(ref), rtol=0, atol=1e-11)
+
+
+def test_inverse_spectrum_matches_extraction(printhead):
+    _, model, inv, _ = printhead
+    explicit = inv.explicit
+    eig = np.sort_complex(np.linalg.eigvals(explicit.Abar[0]))
+    expected = np.sort_complex(np.array([-33.1, -2.21, 0, 0, 0.16, 0.655 + 0.26641j, 0.655 - 0.26641j]))
+    np.testing.assert_allclose(eig, expected, atol=1e-4)   # extraction §3.5 check 2 (zeros of the control model)
+    np.testing.assert_allclose(explicit.Abar[0], explicit.Abar[1], atol=1e-9)  # location-independent Abar
+    assert inv.n_s == 5 and np.max(np.abs(inv.Pu)) < 1e-9                   # A5.10a holds
+
+
+def test_stable_inverse_inverts_noise_free_control_model(printhead):
+    r, model, inv, lifted = printhead
+    for terminal in ("last", "beyond"):
+        inverse = PWAStableInverse(model, terminal=terminal)
+        u = inverse.value(r[1:])
+        e = r[1:] - lifted.value(u)
+        assert np.sqrt(np.mean(e**2)) / np.max(np.abs(r)) < 1e-6
+        assert np.max(np.abs(u)) < 10.0  # bounded [V]
+
+
+def test_conventional_inverse_blows_up(printhead):
+    r, model, inv, _ = printhead
+    with np.errstate(all="ignore"):
+        u = PWAExplicitInverse(model).conventional(r[1:])
+    assert not np.all(np.isfinite(u)) or np.max(np.abs(u)) > 1e100   # NMP zero -33.1: |u| ~ 33^k
+
+
+def test_jvp_agrees_with_dense_jacobian_and_finite_differences(printhead):
+    r, _, inv, lifted = printhead
+    rng = np.random.default_rng(0)
+    y = lifted.value(np.zeros(inv.size)) + 1e-4 * rng.standard_normal(inv.size)
+    v = rng.standard_normal(inv.size) * 1e-4
+    J = inv.jacobian(y)
+    jv = inv.jvp(y, v)
+    assert np.linalg.norm(J @ v - jv) <= 1e-9 * np.linalg.norm(jv)
+    fd = (inv.value(y + 1e-3 * v) - inv.value(y - 1e-3 * v)) / 2e-3   # affine between switches
+    assert np.linalg.norm(fd - jv) <= 1e-6 * np.linalg.norm(jv)
+    u = inv.value(r[1:])
+    Jm = lifted.jacobian(u)
+    assert np.linalg.norm(Jm @ v - lifted.jvp(u, v)) <= 1e-9 * np.linalg.norm(Jm @ v)
+    assert np.linalg.norm(Jm.T @ v - lifted.vjp(u, v)) <= 1e-9 * np.linalg.norm(Jm.T @ v)
+
+
+def test_model_simulation_matches_stepwise_switching(printhead):
+    _, model, _, _ = printhead
+    u = 3.0 * np.random.default_rng(2).standard_normal(model.steps)
+    x, y, q = model.simulate(u)
+    xr = np.zeros_like(x)
+    for k in range(model.steps):
+        qk = model.location(xr[k])
+        assert qk == q[k]
+        xr[k + 1] = model.A[qk] @ xr[k] + model.B[qk] * u[k] + model.F[qk, k]
+    np.testing.assert_allclose(x, xr, rtol=0, atol=1e-10 * np.max(np.abs(xr)))
+    assert set(np.unique(q)) == {0, 1}
+
+
+# --- a small model whose switching depends on the unstable mode (Thm 5.4) -----------------------
+
+def _unstable_switching_model(steps=300, perturb_location_2=False):
+    A0, B, C, _ = zpk2ss([0.5, 2.0], [0.3, 0.4, -0.2], 1.0)
+    A0, B, C = A0.real, B.ravel(), C.ravel()
+    A2 = A0 + np.outer(B, [0.05, -0.02, 0.01]) if not perturb_location_2 else A0 + 0.05 * np.ones((3, 3))
+    explicit = PWAExplicitInverse(PWAModel(np.array([A0, A0]), np.array([B, B]), C, np.zeros((2, steps, 3)),
+                                           np.zeros((1, 3)), np.zeros(1), (((0,),), ((1,),))))
+    T, n_s = decoupling_transform(explicit.Abar[0])
+    P = np.linalg.inv(T)[n_s:]                       # switch on the unstable mode coordinate
+    return PWAModel(np.array([A0, A2]), np.array([B, B]), C, np.zeros((2, steps, 3)), P, np.array([0.02]),
+                    (((0,),), ((1,),)))
+
+
+def test_theorem_5_4_location_search_round_trip():
+    model = _unstable_switching_model()
+    k = np.arange(1, model.steps + 1)
+    y = np.exp(-0.5 * ((k - 150) / 15.0) ** 2)
+    with pytest.raises(PWAInverseError, match="A5.10a"):
+        PWAStableInverse(model, switching="stable")
+    inv = PWAStableInverse(model, switching="unstable")
+    xs, xu, q = inv.trajectories(y)
+    assert set(np.unique(q)) == {0, 1}
+    y_hat = PWALiftedModel(model).value(inv.value(y))
+    assert np.max(np.abs(y_hat - y)[20:-20]) < 1e-8
+
+
+def test_assumption_failures_are_named(printhead):
+    r, model, _, _ = printhead
+    with pytest.raises(PWAInverseError, match="A5.9"):
+        PWAStableInverse(_unstable_switching_model(perturb_location_2=True), switching="unstable")
+    bad = PWAModel(model.A, model.B, np.eye(7)[6], model.F, model.P, model.beta, model.signatures)  # C B = 0
+    with pytest.raises(PWAInverseError, match="relative degree"):
+        PWAStableInverse(bad)
+    moving_end = control_model(np.r_[r[:-50], np.full(50, 0.1)])
+    with pytest.raises(PWAInverseError, match="A5.8"):
+        PWAStableInverse(moving_end)
+    with pytest.raises(PWAInverseError, match="unit circle"):
+        decoupling_transform(np.diag([0.5, 1.0, 3.0]))
+    with pytest.raises(PWAInverseError, match="belongs to no location"):
+        PWAModel(model.A, model.B, model.C, model.F, model.P, model.beta, (((1, 1),), ((1, 0),))).simulate(
+            np.full(model.steps, -50.0))  # drives e_{k-1} > e_switch: signature (0, 1) left out
+    with pytest.raises(PWAInverseError, match="not finite"):
+        PWAModel(model.A * np.nan, model.B, model.C, model.F, model.P, model.beta, model.signatures)

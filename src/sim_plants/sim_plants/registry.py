@@ -14,6 +14,10 @@ PLANTS: dict[str, str] = {
     "msd": "sim_plants.msd.setup:MsdSetup",
     "lti-nmp": "sim_plants.lti_nmp.setup:LtiNmpSetup",
     "printhead": "sim_plants.printhead.setup:PrintheadSetup",
+    "murd": "sim_plants.murd.setup:MurdSetup",
+    "murd-x": "sim_plants.murd.setup:MurdXSetup",
+    "murd-y": "sim_plants.murd.setup:MurdYSetup",
+    "murd-z": "sim_plants.murd.setup:MurdZSetup",
 }
 
 

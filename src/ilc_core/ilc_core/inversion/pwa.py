@@ -312,9 +312,26 @@ class PWALiftedModel(LiftedMap):
 
     def _jacobian(self, u):
         q = self._locations(u)
-        eye = np.eye(self.size)
-        dx = self._fwd.run(q, self.model.B[q][:, :, None] * eye[:, None, :])
-        return np.einsum("kjm,j->km", dx[1:], self.model.C)
+        Bq, C = self.model.B[q], self.model.C
+
+        def directions(E):
+            return np.einsum("kjm,j->km", self._fwd.run(q, Bq[:, :, None] * E[:, None, :])[1:], C)
+
+        return _columns(self.size, directions)
+
+
+def _columns(size: int, directions, block: int = 128) -> np.ndarray:
+    """Dense Jacobian from blocks of unit directions: ``directions(E)`` maps (size, m) -> (size, m).
+
+    Blocks bound the working memory to O(size * block) on top of the size x size result.
+    """
+    J = np.empty((size, size))
+    for a in range(0, size, block):
+        b = min(size, a + block)
+        E = np.zeros((size, b - a))
+        E[np.arange(a, b), np.arange(b - a)] = 1.0
+        J[:, a:b] = directions(E)
+    return J
 
 
 # --- decoupling --------------------------------------------------------------------------------
@@ -573,4 +590,5 @@ class PWAStableInverse(LiftedMap):
         return self._linear(self._locations(y), v)
 
     def _jacobian(self, y):
-        return self._linear(self._locations(y), np.eye(self.size))
+        q = self._locations(y)
+        return _columns(self.size, lambda E: self._linear(q, E))

@@ -25,8 +25,10 @@ from ilc_nodes.learning import LearnerCore
 from sim_plants.nodes.plant_node import FEEDFORWARD_QOS, TRIAL_QOS
 from sim_plants.nodes.validation import from_field, to_array
 
-STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+# LearningStatus: reliable, transient-local, keep-last 100, so that a monitor or logger that joins
+# late (or discovers the topic after the first trials) still gets the recent history.
+STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class LearnerNode(Node):
@@ -48,7 +50,7 @@ class LearnerNode(Node):
         if not isinstance(options, dict):
             raise ValueError("law_options must be a JSON object, e.g. '{\"gain\": 0.5}'")
         supervisor = Supervisor(patience=int(p("guard_patience", 3).value),
-                                growth_tolerance=float(p("guard_growth", 0.05).value),
+                                growth_tolerance=float(p("guard_growth", 1.0).value),
                                 converge_tolerance=float(p("converge_tolerance", 1e-3).value),
                                 enabled=bool(p("divergence_guard", True).value))
         self.core = LearnerCore(model, law, options, reference_file=p("reference_file", "").value,
@@ -82,7 +84,7 @@ class LearnerNode(Node):
             out = self.core.process(int(msg.trial), msg.plant, from_field(msg.reference),
                                     from_field(msg.input), from_field(msg.output))
             if not out.accepted:
-                self.get_logger().error(out.reason)
+                (self.get_logger().info if out.duplicate else self.get_logger().error)(out.reason)
                 return
             self._publish_feedforward()
         status = self._Status()

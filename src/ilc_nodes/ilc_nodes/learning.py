@@ -31,6 +31,7 @@ log = logging.getLogger(__name__)
 class Outcome:
     accepted: bool
     reason: str = ""              # why a trial was rejected (accepted=False)
+    duplicate: bool = False       # rejected only because it was processed already (e.g. after a restart)
     trial: int = -1               # trial just processed
     feedforward: np.ndarray | None = None
     feedforward_trial: int = -1   # trial the feedforward is for
@@ -109,7 +110,7 @@ class LearnerCore:
             return Outcome(False, reason=f"trial {trial} rejected: {problem}", trial=trial)
         if trial < self.next_trial:
             return Outcome(False, reason=f"trial {trial} already processed (next expected {self.next_trial})",
-                           trial=trial)
+                           trial=trial, duplicate=True)
         metrics = trial_metrics(self.reference, y)
         decision = self.supervisor.observe(trial, u, metrics["nrmse"])
         state, message, dt = decision.state, decision.message, 0.0

@@ -32,11 +32,10 @@ TYPES = ("ilc_msgs/msg/Trial", "ilc_msgs/msg/Feedforward", "ilc_msgs/msg/Learnin
 
 
 def subscription_qos(msgtype: str) -> QoSProfile:
-    # Transient-local where the publishers offer it (Trial, Feedforward): a late logger still
-    # gets their history; deep reader queues absorb bursts while the writer thread is busy.
-    durable = msgtype != "ilc_msgs/msg/LearningStatus"
+    # Transient-local (the suite's publishers offer it): a late logger still gets their history;
+    # deep reader queues absorb bursts while the writer thread is busy.
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if durable else DurabilityPolicy.VOLATILE)
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class TrialLoggerNode(Node):
@@ -83,8 +82,8 @@ class TrialLoggerNode(Node):
 
         cls = getattr(ilc_msgs.msg, msgtype.rsplit("/", 1)[1])
         qos = subscription_qos(msgtype)
-        offered = qos_yaml("reliable", "transient_local" if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                           else "volatile", 10 if msgtype != "ilc_msgs/msg/Feedforward" else 1)
+        depth = {"ilc_msgs/msg/Trial": 10, "ilc_msgs/msg/Feedforward": 1}.get(msgtype, 100)
+        offered = qos_yaml("reliable", "transient_local", depth)
         cid = self.bag.add_topic(topic, msgtype, offered)
         kw = {}
         try:

@@ -100,9 +100,10 @@ def run(args):
                 print(f"{tag}trial {msg.trial:>3}  NRMSE {msg.nrmse:.4e}  max|e| {msg.error_max:.4e}  "
                       f"update {1e3 * msg.update_seconds:7.2f} ms{extra}", flush=True)
 
-        for e in entries:
-            node.create_subscription(LearningStatus, f"{e['ns']}/learning_status",
-                                     lambda m, lab=e["label"]: on_status(m, lab), 10)
+        from ilc_nodes.learner_node import STATUS_QOS
+
+        subs = [node.create_subscription(LearningStatus, f"{e['ns']}/learning_status",
+                                         lambda m, lab=e["label"]: on_status(m, lab), STATUS_QOS) for e in entries]
         graph.start("trial_logger", "trial_logger", ros_args(params={"output": str(log_dir / "bag")}))
         if not args.no_pulse_server and importlib.util.find_spec("ilc_core.pulse.request") is not None:
             graph.start("pulse_server", "pulse_server", ros_args())
@@ -110,6 +111,11 @@ def run(args):
             graph.start(f"learner {e['label']}", "learner", ros_args(e["ns"], {
                 "model": e["model"], "law": law, "law_options": args.law_options,
                 "state_file": str(log_dir / f"learner_{e['label'].replace('/', '_')}.npz")}))
+        deadline = time.monotonic() + timeout
+        failure = ""
+        # Plants start once every learner is up (its law built, its status publisher matched).
+        while not all(s.get_publisher_count() for s in subs) and not graph.dead() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
         for e in entries:
             graph.start(f"plant {e['label']}", e["exe"], ros_args(e["ns"], {
                 **e["params"], "seed": args.seed, "n_trials": args.trials, "wait_for_subscribers": 2,
@@ -117,8 +123,6 @@ def run(args):
         if not args.json:
             print(f"demo: plant {plant}, law {law}, {args.trials} trials, ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, "
                   f"log {log_dir}", flush=True)
-        deadline = time.monotonic() + timeout
-        failure = ""
         while len(done) < len(entries) or min(done.values()) < args.trials - 1:
             rclpy.spin_once(node, timeout_sec=0.1)
             if graph.dead():

@@ -1,0 +1,133 @@
+"""ROS graph end to end: real node processes (plant, learner, trial logger), random ROS_DOMAIN_ID.
+
+The logged errors must equal the offline `ilc experiment` numbers of the same seed, and a
+learner killed with SIGKILL must resume from its state file with the feedforward it had.
+"""
+
+from __future__ import annotations
+
+import signal
+
+import numpy as np
+import pytest
+
+from ilc_core.persist import load_state
+from ilc_nodes import logview
+from ilc_nodes.graph import node_command, ros_args
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(150)]
+
+
+@pytest.fixture
+def monitor(ros_env, monkeypatch, tmp_path):
+    from ilc_nodes.monitor import Monitor
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
+    m = Monitor(int(ros_env["ROS_DOMAIN_ID"]), "test_monitor")
+    yield m
+    m.close()
+
+
+def start(procs, tmp_path, label, node, ns="", params=None):
+    log = open(tmp_path / f"{label}.log", "w")
+    p = procs.start(node_command(node) + ros_args(ns, params or {}), stdout=log)
+    log.close()
+    p.label = label
+    return p
+
+
+def log_text(tmp_path, label) -> str:
+    return (tmp_path / f"{label}.log").read_text()
+
+
+def status_trials(monitor, topic) -> list[int]:
+    return [int(m.trial) for m in monitor.messages(topic)]
+
+
+def watch_status(monitor, ns):
+    from ilc_msgs.msg import LearningStatus
+    from ilc_nodes.learner_node import STATUS_QOS
+
+    return monitor.subscribe(f"{ns}/learning_status", LearningStatus, STATUS_QOS)
+
+
+def assert_matches_offline(rows, plant, law, trials, seed=0):
+    from sim_plants.experiment import run_experiment
+
+    offline = run_experiment(plant, law, trials, seed=seed)["trials"]
+    assert [r["trial"] for r in rows] == list(range(trials))
+    for got, ref in zip(rows, offline):
+        for key in ("nrmse", "rms", "max_abs"):
+            assert got[key] == pytest.approx(ref[key], rel=1e-9, abs=0), (got["trial"], key, got[key], ref[key])
+
+
+def test_printhead_ililc_through_ros_equals_offline(procs, monitor, tmp_path):
+    ns = "/printhead"
+    sub = watch_status(monitor, ns)
+    logger = start(procs, tmp_path, "logger", "trial_logger", params={"output": str(tmp_path / "bag"),
+                                                                      "flush_period": 0.2})
+    learner = start(procs, tmp_path, "learner", "learner", ns, {"model": "printhead", "law": "ililc"})
+    monitor.wait_for(lambda: sub.get_publisher_count() > 0, 60, "learner up")
+    plant = start(procs, tmp_path, "plant", "printhead", ns, {"n_trials": 10, "wait_for_subscribers": 2,
+                                                              "feedforward_timeout": 30.0})
+    monitor.wait_for(lambda: 9 in status_trials(monitor, f"{ns}/learning_status"), 90, "status of trial 9")
+    for p in (plant, learner):
+        assert procs.stop(p) == 0, log_text(tmp_path, p.label)
+    assert procs.stop(logger, signal.SIGTERM) == 0, log_text(tmp_path, "logger")
+
+    info = logview.info(tmp_path / "bag")
+    assert info["complete"]
+    counts = {t["topic"]: t["count"] for t in info["topics"]}
+    assert counts == {f"{ns}/trial": 10, f"{ns}/feedforward": 11, f"{ns}/learning_status": 10}
+    rows = info["plants"][0]["trials"]
+    assert not any(r["stale"] for r in rows)
+    assert [r["feedforward_trial"] for r in rows] == list(range(10))
+    assert_matches_offline(rows, "printhead", "ililc", 10)
+    nrmse = [r["nrmse"] for r in rows]
+    assert nrmse[0] > nrmse[1] > nrmse[2] and nrmse[-1] < nrmse[0] / 5
+    # the learner's own report agrees with the log
+    status = sorted(monitor.messages(f"{ns}/learning_status"), key=lambda m: m.trial)
+    assert [s.nrmse for s in status] == pytest.approx(nrmse, rel=1e-12)
+
+
+def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path):
+    from ilc_msgs.msg import Feedforward
+    from sim_plants.nodes.plant_node import FEEDFORWARD_SUB_QOS
+
+    ns = "/lag"
+    state = str(tmp_path / "learner.npz")
+    sub = watch_status(monitor, ns)
+    monitor.subscribe(f"{ns}/feedforward", Feedforward, FEEDFORWARD_SUB_QOS)
+    learner_params = {"model": "lag", "law": "ptype", "state_file": state}
+    learner = start(procs, tmp_path, "learner1", "learner", ns, learner_params)
+    monitor.wait_for(lambda: sub.get_publisher_count() > 0, 30, "learner up")
+    # trial_period: the kill lands between two trials, not after the whole (fast) run
+    start(procs, tmp_path, "plant", "plant", ns, {"plant": "lag", "n_trials": 10, "wait_for_subscribers": 1,
+                                                  "trial_period": 0.3, "feedforward_timeout": 60.0})
+    monitor.wait_for(lambda: 5 in status_trials(monitor, f"{ns}/learning_status"), 30, "status of trial 5")
+    procs.stop(learner, signal.SIGKILL)
+    before = {int(m.trial): np.frombuffer(m.input, dtype=np.float64).copy()
+              for m in monitor.messages(f"{ns}/feedforward")}
+    assert 6 in before  # the feedforward for trial 6 was published before the kill
+    n_before = len(monitor.messages(f"{ns}/feedforward"))
+    saved = load_state(state)  # what the restarted learner resumes from
+    assert int(saved["next_trial"]) == 6
+    np.testing.assert_array_equal(saved["feedforward"], before[6])
+
+    learner2 = start(procs, tmp_path, "learner2", "learner", ns, learner_params)
+    monitor.wait_for(lambda: 9 in status_trials(monitor, f"{ns}/learning_status"), 30, "status of trial 9")
+    assert "resumed from" in log_text(tmp_path, "learner2") and "at trial 6" in log_text(tmp_path, "learner2")
+    after = monitor.messages(f"{ns}/feedforward")[n_before:]
+    # The restarted learner first republishes its feedforward for trial 6 (a late subscriber may
+    # only see the newer one: the topic keeps depth 1), then continues with 7..10.
+    if int(after[0].trial) == 6:
+        np.testing.assert_array_equal(np.frombuffer(after[0].input, dtype=np.float64), before[6])
+        after = after[1:]
+    assert [int(m.trial) for m in after] == [7, 8, 9, 10]
+    # the statuses are those of one uninterrupted run: trials 0..9 once each, equal to offline
+    status = sorted(monitor.messages(f"{ns}/learning_status"), key=lambda m: m.trial)
+    assert [int(s.trial) for s in status] == list(range(10))
+    assert_matches_offline([{"trial": int(s.trial), "nrmse": s.nrmse, "rms": s.error_rms, "max_abs": s.error_max}
+                            for s in status], "lag", "ptype", 10)
+    assert procs.stop(learner2) == 0

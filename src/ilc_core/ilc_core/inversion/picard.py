@@ -123,7 +123,7 @@ class PicardStableInverse(CasadiLiftedMap):
         super().__init__(lifting, y_l, u, name=self.name)
         self._guard = None
         if guard is not None:
-            self._guard = ca.Function("guard", [y_l], [ca.mmin(_sx(guard).map(M)(eta, preview, P))])
+            self._guard = ca.Function("guard", [y_l], [_sx(guard).map(M)(eta, preview, P)])
 
     @staticmethod
     def _preview(y_l, mu, M):
@@ -157,8 +157,12 @@ class PicardStableInverse(CasadiLiftedMap):
         return ca.vertcat(*rows)
 
     def _check(self, y):
-        if self._guard is not None and not float(self._guard(y)) > 0.0:
-            raise InversionError(f"{self.name}: {self.guard_message}")
+        if self._guard is None:
+            return
+        margin = np.asarray(self._guard(y)).ravel()
+        bad = np.flatnonzero(~(margin > 0.0))  # also catches NaN
+        if bad.size:
+            raise InversionError(f"{self.name}: {self.guard_message} (first at k={bad[0]})")
 
     def _value(self, y):
         self._check(y)

@@ -1,0 +1,182 @@
+"""The MCAP bag module and the trial logger: readable by `mcap` and by the independent `rosbags`.
+
+Unit part: BagWriter files (complete and cut short) read back by both libraries. Process part:
+a real trial_logger stopped by SIGTERM (complete bag) and by SIGKILL (everything up to the
+last complete chunk readable; `reindex` makes it acceptable to strict readers).
+"""
+
+from __future__ import annotations
+
+import pathlib
+import signal
+import time
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.serialization import serialize_message
+
+from ilc_nodes import bag as bagmod
+from sim_plants.nodes.validation import to_array
+
+
+def trial_msg(k: int, n: int = 50):
+    from ilc_msgs.msg import Trial
+
+    m = Trial()
+    m.header.stamp.sec = 1000 + k
+    m.plant = "lag"
+    m.trial = k
+    m.sample_time = 1e-3
+    m.feedforward_trial = k
+    m.reference = to_array(np.linspace(0, 1, n))
+    m.input = to_array(np.full(n, 0.1 * k))
+    m.output = to_array(np.sin(np.arange(n) + k))
+    return m
+
+
+def write_bag(directory, count: int, chunk_size: int = 1 << 20, flush_every: int = 0, close: bool = True):
+    w = bagmod.BagWriter(directory, chunk_size=chunk_size)
+    cid = w.add_topic("/lag/trial", "ilc_msgs/msg/Trial")
+    for k in range(count):
+        w.write(cid, serialize_message(trial_msg(k)), 10**9 * (1000 + k))
+        if flush_every and (k + 1) % flush_every == 0:
+            w.flush()
+    if close:
+        w.close()
+    return w
+
+
+def read_with_mcap(path) -> list:
+    with open(bagmod.mcap_path(path), "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        return [(ch.topic, schema.name, schema.encoding, msg) for schema, ch, _, msg in reader.iter_decoded_messages()]
+
+
+def read_with_rosbags(directory) -> list:
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.EMPTY)
+    out = []
+    with Reader(pathlib.Path(directory)) as reader:
+        types = {}
+        for c in reader.connections:
+            types.update(get_types_from_msg(c.msgdef.data, c.msgtype))  # needs the FULL definition
+        store.register(types)
+        for c, _, raw in reader.messages():
+            out.append((c.topic, store.deserialize_cdr(raw, c.msgtype)))
+    return out
+
+
+def test_full_definition_includes_dependencies():
+    text = bagmod.full_definition("ilc_msgs/msg/Trial")
+    assert text.startswith("# One completed trial")
+    assert "\nMSG: std_msgs/Header\n" in text and "\nMSG: builtin_interfaces/Time\n" in text
+    assert text.count("=" * 80) == 2
+
+
+def test_complete_bag_read_by_mcap_and_rosbags(tmp_path):
+    write_bag(tmp_path / "b", 12, chunk_size=2000)
+    meta = (tmp_path / "b" / "metadata.yaml").read_text()
+    assert "storage_identifier: mcap" in meta and "message_count: 12" in meta
+    decoded = read_with_mcap(tmp_path / "b")
+    assert [m.trial for _, _, _, m in decoded] == list(range(12))
+    assert {(t, s, e) for t, s, e, _ in decoded} == {("/lag/trial", "ilc_msgs/msg/Trial", "ros2msg")}
+    rb = read_with_rosbags(tmp_path / "b")
+    assert [m.trial for _, m in rb] == list(range(12))
+    np.testing.assert_array_equal(rb[5][1].input, np.full(50, 0.5))
+    assert rb[3][1].header.stamp.sec == 1003
+
+
+def test_cut_short_bag_readable_up_to_last_complete_chunk(tmp_path):
+    w = write_bag(tmp_path / "b", 9, chunk_size=1 << 30, flush_every=3, close=False)  # 3 chunks of 3
+    path = bagmod.mcap_path(tmp_path / "b")
+    size = path.stat().st_size
+    cid = w.topics["/lag/trial"]["id"]
+    for k in range(9, 11):
+        w.write(cid, serialize_message(trial_msg(k)), 10**9 * (1000 + k))
+    w.flush()
+    data = path.read_bytes()
+    path.write_bytes(data[: size + (len(data) - size) // 2])  # the 4th chunk is cut in half (a crash)
+    result = bagmod.read_bag(tmp_path / "b")
+    assert not result.complete and result.error
+    assert len(result.messages) == 9
+    from rosbags.rosbag2 import ReaderError
+
+    with pytest.raises(ReaderError):
+        read_with_rosbags(tmp_path / "b")  # strict reader: no footer
+    bagmod.reindex(tmp_path / "b")
+    assert [m.trial for _, m in read_with_rosbags(tmp_path / "b")] == list(range(9))
+    assert [m.trial for *_, m in read_with_mcap(tmp_path / "b")] == list(range(9))
+
+
+# --- the logger process -------------------------------------------------------------------------
+@pytest.fixture
+def graph(procs, tmp_path):
+    from ilc_nodes.graph import node_command, ros_args
+
+    def start(label, node, ns="", params=None):
+        log = open(tmp_path / f"{label}.log", "w")
+        p = procs.start(node_command(node) + ros_args(ns, params or {}), stdout=log)
+        log.close()
+        return p
+
+    return start
+
+
+def logged_trials(directory) -> list[int]:
+    from rclpy.serialization import deserialize_message
+
+    from ilc_msgs.msg import Trial
+
+    return sorted({deserialize_message(m.data, Trial).trial
+                   for m in bagmod.read_bag(directory).messages if m.msgtype == "ilc_msgs/msg/Trial"})
+
+
+def run_logged_graph(graph, tmp_path, min_trials: int):
+    out = tmp_path / "bag"
+    logger = graph("logger", "trial_logger", params={"output": str(out), "flush_period": 0.2})
+    graph("learner", "learner", "/lag", {"model": "lag"})
+    graph("plant", "plant", "/lag", {"plant": "lag", "trial_period": 0.05, "wait_for_subscribers": 2,
+                                     "feedforward_timeout": 5.0})
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:  # the bag is flushed every 0.2 s: watch it grow on disk
+        time.sleep(0.3)
+        got = logged_trials(out) if bagmod.mcap_path(out).exists() else []
+        if len(got) >= min_trials:
+            return logger, out, got
+    raise AssertionError(f"fewer than {min_trials} trials logged within 60 s; see {tmp_path}")
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_logger_sigterm_leaves_complete_bag(procs, graph, tmp_path):
+    logger, out, _ = run_logged_graph(graph, tmp_path, 8)
+    assert procs.stop(logger, signal.SIGTERM) == 0
+    assert "finalised" in (tmp_path / "logger.log").read_text()
+    result = bagmod.read_bag(out)
+    assert result.complete
+    rb = read_with_rosbags(out)
+    mc = read_with_mcap(out)
+    assert len(rb) == len(mc) == len(result.messages)
+    trials = [m.trial for t, m in rb if t == "/lag/trial"]
+    assert trials == list(range(len(trials))) and len(trials) >= 8  # no trial dropped, none twice
+    assert {t for t, _ in rb} == {"/lag/trial", "/lag/feedforward", "/lag/learning_status"}
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_logger_sigkill_leaves_bag_readable_to_last_chunk(procs, graph, tmp_path):
+    logger, out, seen = run_logged_graph(graph, tmp_path, 8)
+    procs.stop(logger, signal.SIGKILL)
+    result = bagmod.read_bag(out)
+    assert not result.complete  # no summary/footer after SIGKILL ...
+    mc_trials = logged_trials(out)  # ... but every complete chunk reads back
+    assert mc_trials[: len(seen)] == seen and mc_trials == list(range(len(mc_trials)))
+    bagmod.reindex(out)  # the local `ros2 bag reindex`; then strict readers accept it
+    rb = read_with_rosbags(out)
+    assert [m.trial for t, m in rb if t == "/lag/trial"] == mc_trials
+    assert len(read_with_mcap(out)) == len(rb) == len(result.messages)

@@ -51,11 +51,9 @@ def _scan_kernel(A: np.ndarray, L: int):
     powers[0] = np.eye(n)
     for i in range(1, L + 1):
         powers[i] = A @ powers[i - 1]
-    kernel = np.zeros((L, n, L, n))
-    for i in range(L):
-        for j in range(i + 1):
-            kernel[i, :, j, :] = powers[i - j]
-    return powers[1:], kernel.reshape(L * n, L * n)
+    lag = np.subtract.outer(np.arange(L), np.arange(L))                   # i - j
+    kernel = powers[np.clip(lag, 0, L)] * (lag >= 0)[:, :, None, None]     # (i, j, a, b)
+    return powers[1:], kernel.transpose(0, 2, 1, 3).reshape(L * n, L * n)
 
 
 def lti_scan(A, g, x0=None, kernel=None) -> np.ndarray:
@@ -110,7 +108,7 @@ class _SwitchedScanner:
         self.A = np.asarray(A_by_location, dtype=np.float64)
         self._kernels: dict[int, tuple] = {}
 
-    def _kernel(self, q: int):
+    def kernel(self, q: int):
         if q not in self._kernels:
             self._kernels[q] = _scan_kernel(self.A[q], _BLOCK)
         return self._kernels[q]
@@ -124,7 +122,7 @@ class _SwitchedScanner:
         ends = np.r_[starts[1:], K]
         for a, b in zip(starts, ends):
             q = int(q_seq[a])
-            kern = self._kernel(q) if b - a >= _BLOCK else None
+            kern = self.kernel(q) if b - a >= _BLOCK else None
             out[a : b + 1] = lti_scan(self.A[q], g[a:b], out[a], kern)
         return out
 
@@ -206,6 +204,7 @@ class PWAModel:
         for sig, q in self._table.items():
             self._code[int("".join(map(str, sig)) or "0", 2)] = q
         self._weights = 2 ** np.arange(p - 1, -1, -1)
+        self._scanner = _SwitchedScanner(self.A)
 
     @property
     def n_locations(self) -> int:
@@ -254,7 +253,8 @@ class PWAModel:
         while k < K:
             loc = self.location(x[k])
             end = min(K, k + chunk)
-            xs = lti_scan(self.A[loc], self.B[loc] * u[k:end, None] + self.F[loc, k:end], x[k])
+            kern = self._scanner.kernel(loc) if end - k >= _BLOCK else None
+            xs = lti_scan(self.A[loc], self.B[loc] * u[k:end, None] + self.F[loc, k:end], x[k], kern)
             later = self.locations_of(xs[1 : end - k]) if end - k > 1 else np.empty(0, dtype=np.int64)
             moved = np.flatnonzero(later != loc)
             stop = k + 1 + int(moved[0]) if moved.size else end
@@ -523,7 +523,7 @@ class PWAStableInverse(LiftedMap):
         K, s = self.size, self.n_s
         m = self.model
         if all(self._shared.values()):
-            xs = lti_scan(self.As[0], self.Bs[0] * y[:, None] + self.Fs[0], np.zeros(s))[:K]
+            xs = lti_scan(self.As[0], self.Bs[0] * y[:, None] + self.Fs[0], np.zeros(s), self._fwd.kernel(0))[:K]
             q = m.locations_of(xs, self.Ps)                        # eq. 5.59
         else:
             xs, q = np.zeros((K, s)), np.empty(K, dtype=np.int64)

@@ -7,7 +7,7 @@ on its own reference, accepted here as < 1e-6 (extraction A38).
 
 import numpy as np
 import pytest
-from scipy.signal import zpk2ss
+from scipy.signal import place_poles, zpk2ss
 
 from ilc_core.inversion.pwa import (
     PWAExplicitInverse,
@@ -143,3 +143,41 @@ def test_assumption_failures_are_named(printhead):
             np.full(model.steps, -50.0))  # drives e_{k-1} > e_switch: signature (0, 1) left out
     with pytest.raises(PWAInverseError, match="not finite"):
         PWAModel(model.A * np.nan, model.B, model.C, model.F, model.P, model.beta, model.signatures)
+
+
+def _location_dependent_model(steps=300):
+    """Inverse blocks that differ per location, switching on a stable mode (Thm 5.3, stepwise path).
+
+    Built in decoupled coordinates: Abar_q = T diag(0, a_q, b_q) T^-1 with C = e_1^T T^-1 (so that
+    C Abar_q = 0 as Cor. 5.2.1 requires) and A_q = Abar_q + B k_q^T (the same inverse dynamics).
+    """
+    T = np.array([[1.0, 0.3, -0.2], [0.1, 1.0, 0.4], [0.2, -0.1, 1.0]])
+    Ti = np.linalg.inv(T)
+    C, B = Ti[0], np.array([1.0, 0.5, -0.3])
+    A = []
+    for a, b, poles in ((0.5, 2.0, [0.2, 0.3, 0.4]), (0.7, 3.0, [0.1, -0.3, 0.5])):
+        Abar = T @ np.diag([0.0, a, b]) @ Ti
+        A.append(Abar - np.outer(B, place_poles(Abar, B[:, None], poles).gain_matrix))   # stable forward model
+    A = np.array(A)
+    P = Ti[1:2]                                          # the stable mode a_q
+    return PWAModel(A, np.array([B, B]), C, np.zeros((2, steps, 3)), P, np.array([0.3]), (((0,),), ((1,),)))
+
+
+def test_theorem_5_3_with_location_dependent_blocks():
+    model = _location_dependent_model()
+    inv = PWAStableInverse(model)
+    assert not all(inv._shared.values())
+    k = np.arange(1, model.steps + 1)
+    y = 2.0 * np.exp(-0.5 * ((k - 150) / 12.0) ** 2)
+    xs, xu, q = inv.trajectories(y)
+    assert set(np.unique(q)) == {0, 1}
+    u = inv.value(y)
+    lifted = PWALiftedModel(model)
+    y_hat = lifted.value(u)
+    assert np.max(np.abs(y_hat - y)[:-20]) < 1e-9 * np.max(np.abs(y))
+    v = np.random.default_rng(3).standard_normal(y.size)
+    J = inv.jacobian(y)
+    assert np.linalg.norm(J @ v - inv.jvp(y, v)) <= 1e-9 * np.linalg.norm(J @ v)
+    # away from switching instants, the inverse Jacobian inverts the model Jacobian (interior block)
+    Jm = lifted.jacobian(u)
+    np.testing.assert_allclose((J @ Jm)[50:-50, 50:-50], np.eye(y.size)[50:-50, 50:-50], atol=1e-8)

@@ -10,6 +10,7 @@ import pytest
 from scipy.signal import freqz
 
 from ilc_core.law import LawError
+from ilc_core.persist import load_state, save_state
 from sim_plants.experiment import run_experiment
 from sim_plants.printhead.models import PARAMS, TruthLoop, control_model, controller
 from sim_plants.printhead.rates import downsample, zoh_upsample
@@ -108,7 +109,7 @@ def test_acceptance_rule():
     assert spiegel_metrics([0, 2, 0], [0, 1, 0]) == (pytest.approx(np.sqrt(1 / 3) / 2), 1.0)
 
 
-def test_experiment_json_and_law_state_round_trip():
+def test_experiment_json_and_law_state_round_trip(tmp_path):
     res = run_experiment("printhead", "ililc", 2, seed=1)
     assert res["plant"] == "printhead" and len(res["trials"]) == 2 and len(res["update_seconds"]) == 2
     setup = PrintheadSetup()
@@ -119,6 +120,10 @@ def test_experiment_json_and_law_state_round_trip():
     state = law.get_state()
     twin = setup.make_law("ililc", r)
     twin.set_state(state)
+    restarted = setup.make_law("ililc", r)
+    save_state(tmp_path / "law.npz", state)
+    restarted.set_state(load_state(tmp_path / "law.npz"))
+    assert restarted.trial == 1 and restarted.inner.trial == 1
     assert twin.trial == 1 and twin.inner.trial == 1
     assert np.array_equal(twin.update(u1, y), law.update(u1, y))
 

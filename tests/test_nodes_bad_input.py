@@ -121,9 +121,11 @@ def test_pulse_server_answers_garbage_with_reasons(procs, monitor, tmp_path):
     r.method, r.numerator, r.denominator = "robust-pdlf", [0.0, 1.0], [1.0, -0.5]
     r.vertex_count, r.vertex_numerators = 2, [1.0, 2.0, 3.0]
     cases.append(r)
-    for req in cases:
+    reasons = ["unknown method 'garbage'", "numerator has non-finite values",
+               "vertex_numerators has 3 values, expected vertex_count x 2 = 4"]
+    for req, reason in zip(cases, reasons):
         resp = monitor.call(DesignPulse, "/design_pulse", req, timeout=60)
-        assert resp.success is False and resp.message, req
+        assert resp.success is False and reason in resp.message, (reason, resp.message)
         assert list(resp.waveform) == []
     assert server.poll() is None
     assert (tmp_path / "pulse_server.log").read_text().count("rejected") == len(cases)

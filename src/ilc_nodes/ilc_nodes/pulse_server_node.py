@@ -35,9 +35,11 @@ class PulseServerNode(Node):
 
         t0 = time.perf_counter()
         try:
-            result = design_pulse(to_pulse_request(request), cache=self.use_cache)
+            pulse_request = to_pulse_request(request)
+            pulse_request.validate()  # the specific reason at once, before any solver is loaded
+            result = design_pulse(pulse_request, cache=self.use_cache)
         except PulseRequestError as exc:
-            result = failure(str(exc), seconds=time.perf_counter() - t0)
+            result = failure(f"invalid request: {exc}", seconds=time.perf_counter() - t0)
         except Exception as exc:  # design_pulse should not raise; never let a request kill the node
             result = failure(f"internal error: {type(exc).__name__}: {exc}", seconds=time.perf_counter() - t0)
         fill_response(result, response)

@@ -36,10 +36,12 @@ simulation:
   duration: 1.465e-2     # [s] one trial = one ejection, 0 .. 14.65 ms (Sec. 2.2.3.2) -> 293 samples
   supply_voltage: [0.0, 2000.0]   # [V] amplifier range; u = V^2 - V_l^2 is saturated to it
   pulse: {V_h: 1150.0, T_p: 2.0e-3}   # nominal DoD pulse (Table 2.2, Fig. 2.8 case)
-  volume_noise: 5.0e-17  # [m^3] SURROGATE std of the camera volume measurement (0.05 pL)
+  volume_noise: 1.0e-19  # [m^3] SURROGATE std of the volume measurement (1e-4 pL; see docs/ejet.md)
 
 learning:
   output: volume         # fluid volume out of the nozzle V(t) = V(0) + int Q (eq. 2.17 in build-up)
   model_error: 0.12      # default relative error of the truth in two parameters (see setup.py)
   error_parameters: [mu, Q_f]   # truth: mu * (1 - e), Q_f * (1 + e)
-  gradient_step: 0.5     # gradient ILC gamma as a fraction of 1 / ||J(u_0)||_2^2
+  newton_step: 0.7       # step length alpha of damped Newton ILC, L = alpha J^-1
+  ililc_step: 0.5        # step length of ILILC, L = alpha d g^-1 / d y
+  gradient_step: 1.0     # gradient ILC gamma as a fraction of 1 / ||J(u_0)||_2^2

@@ -29,6 +29,7 @@ VALIDITY = {
     1: "meniscus at or beyond the substrate (h <= h_N)",
     2: "meniscus outside the paraboloid field model (needs h < 0 and 4 h (h_N - h) / r_M^2 > 1, eq. 2.13)",
     3: "jetting entered again from relaxation (a second ejection; the model covers one)",
+    4: "the trial starts beyond the critical meniscus h* (jetting before build-up ends)",
 }
 # z = [x1, x2, x3, location, volume, t, t_bad, reason, location_bad]
 _N_Z = 9
@@ -147,7 +148,7 @@ class TruthSimulator:
         if self.n_samples < 2:
             raise ValueError("a trial needs at least 2 samples")
         if not params.h_eq >= params.h_star:
-            raise EjetValidityError(0, 2, 0.0) from None
+            raise EjetValidityError(4, 1, 0.0)
         step = step_function(params, self.rk4_step)
         z, w = ca.MX.sym("z", _N_Z), ca.MX.sym("w", 2)
         inner = step.mapaccum("substeps", self.substeps)

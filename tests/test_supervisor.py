@@ -1,0 +1,94 @@
+"""Divergence guard (ilc_core.supervisor) and the learner's ROS-free core (ilc_nodes.learning)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ilc_core.law import LawError
+from ilc_core.supervisor import STATE_CONVERGED, STATE_DIVERGING, STATE_HELD, STATE_LEARNING, Supervisor
+from ilc_nodes.learning import LearnerCore
+
+
+def feed(sup, errors):
+    return [sup.observe(k, np.full(3, float(k)), e) for k, e in enumerate(errors)]
+
+
+def test_learning_then_converged():
+    d = feed(Supervisor(converge_tolerance=1e-3, converge_patience=2), [1.0, 0.5, 0.2, 0.2, 0.2, 0.2])
+    assert [x.state for x in d[:4]] == [STATE_LEARNING] * 4
+    assert d[4].state == STATE_CONVERGED and d[4].learn
+
+
+def test_growth_rolls_back_to_best_and_latches():
+    sup = Supervisor(patience=3, growth_tolerance=0.5)
+    d = feed(sup, [1.0, 0.1, 0.12, 0.14, 0.2, 0.1])
+    assert [x.state for x in d[:4]] == [STATE_LEARNING] * 4  # 3 growths but within 50 % of best
+    assert d[4].state == STATE_DIVERGING and not d[4].learn
+    np.testing.assert_array_equal(d[4].feedforward, np.full(3, 1.0))  # input of the best trial (1)
+    assert "rolled back" in d[4].message and "trial 1" in d[4].message
+    assert d[5].state == STATE_DIVERGING  # latched until reset
+    sup.reset()
+    assert sup.observe(0, np.zeros(3), 1.0).state == STATE_LEARNING
+
+
+def test_noise_does_not_trigger_guard():
+    rng = np.random.default_rng(1)
+    d = feed(Supervisor(growth_tolerance=1.0), 1e-3 * (1 + 0.3 * rng.random(200)))
+    assert all(x.state != STATE_DIVERGING for x in d)
+
+
+def test_hold_and_disabled_guard():
+    sup = Supervisor()
+    sup.hold(True)
+    assert sup.observe(0, np.zeros(2), 1.0).state == STATE_HELD
+    off = Supervisor(enabled=False, patience=1, growth_tolerance=0.0)
+    assert all(x.learn for x in feed(off, [1, 2, 4, 8]))
+
+
+def test_state_round_trip_and_bad_error():
+    sup = Supervisor(patience=2, growth_tolerance=0.0)
+    feed(sup, [1.0, 0.5, 0.6])
+    other = Supervisor(patience=2, growth_tolerance=0.0)
+    other.set_state(sup.get_state())
+    assert other.observe(3, np.zeros(3), 0.7).state == sup.observe(3, np.zeros(3), 0.7).state == STATE_DIVERGING
+    with pytest.raises(ValueError):
+        sup.observe(4, np.zeros(3), float("nan"))
+
+
+def test_learner_core_persists_and_resumes(tmp_path):
+    state = tmp_path / "s.npz"
+    core = LearnerCore("lag", "ptype", state_file=str(state))
+    from sim_plants.registry import get_setup
+
+    setup = get_setup("lag")
+    truth = setup.truth(core.reference, seed=0)
+    for k in range(3):
+        res = truth.run_trial(core.feedforward)
+        out = core.process(k, "lag", core.reference, res.input, res.output)
+        assert out.accepted and out.feedforward_trial == k + 1
+    again = LearnerCore("lag", "ptype", state_file=str(state))
+    assert again.resumed and again.next_trial == 3
+    np.testing.assert_array_equal(again.feedforward, core.feedforward)
+    assert not again.process(2, "lag", core.reference, res.input, res.output).accepted  # duplicate
+    with pytest.raises(ValueError, match="is for lag/ptype"):
+        LearnerCore("lag", "none", state_file=str(state))
+
+
+def test_learner_core_failed_update_keeps_last_good_feedforward(monkeypatch):
+    core = LearnerCore("lag", "ptype")
+    good = core.feedforward.copy()
+
+    def boom(u, y):
+        raise LawError("solver failed")
+
+    monkeypatch.setattr(core.law, "update", boom)
+    out = core.process(0, "lag", core.reference, np.zeros(200), np.zeros(200))
+    assert out.accepted and out.state == STATE_HELD and "solver failed" in out.message
+    np.testing.assert_array_equal(out.feedforward, good)
+
+
+def test_learner_core_max_input():
+    core = LearnerCore("lag", "ptype", options={"gain": 100.0}, max_input=0.5)
+    out = core.process(0, "lag", core.reference, np.zeros(200), np.zeros(200))
+    assert np.max(np.abs(out.feedforward)) == 0.5

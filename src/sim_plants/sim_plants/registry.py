@@ -10,6 +10,7 @@ from sim_plants.plant import PlantSetup
 # name -> "module:attribute" of a PlantSetup subclass (instantiated without arguments).
 PLANTS: dict[str, str] = {
     "lag": "sim_plants.lag.setup:LagSetup",
+    "ejet": "sim_plants.ejet.setup:EjetSetup",
     "cart-pendulum": "sim_plants.cart_pendulum.setup:CartPendulumSetup",
     "msd": "sim_plants.msd.setup:MsdSetup",
     "lti-nmp": "sim_plants.lti_nmp.setup:LtiNmpSetup",

@@ -117,7 +117,7 @@ def plot(path, output, trials: list[int] | None = None, topic: str | None = None
     missing = [k for k in chosen if k not in indices]
     if missing:
         raise ValueError(f"trial(s) {missing} not in the log (it has {indices[0]}..{indices[-1]})")
-    fig, axes = plt.subplots(3, 1, figsize=(9, 10), constrained_layout=True)
+    fig, axes = plt.subplots(4, 1, figsize=(9, 12.5), constrained_layout=True)
     ax = axes[0]
     for t in topics:
         rows = [(int(m.trial), trial_metrics(*signals(m)[::2])) for m in data["trials"][t]]
@@ -134,12 +134,15 @@ def plot(path, output, trials: list[int] | None = None, topic: str | None = None
     for k in chosen:
         r, u, y = signals(by_trial[k])
         axes[1].plot(t_axis, y, lw=1, label=f"output y, trial {k}")
-        axes[2].plot(t_axis, u, lw=1, label=f"input u, trial {k}")
+        axes[2].plot(t_axis, r - y, lw=1, label=f"error r - y, trial {k}")
+        axes[3].plot(t_axis, u, lw=1, label=f"input u, trial {k}")
     axes[1].set_ylabel("output")
     axes[1].set_title(f"output overlays ({topics[0]})")
-    axes[2].set_ylabel("input")
-    axes[2].set_xlabel("time in trial [s]")
-    axes[2].set_title("applied input overlays")
+    axes[2].set_ylabel("tracking error")
+    axes[2].set_title("tracking error overlays")
+    axes[3].set_ylabel("input")
+    axes[3].set_xlabel("time in trial [s]")
+    axes[3].set_title("applied input overlays")
     for a in axes[1:]:
         a.grid(True, alpha=0.3)
         a.legend(fontsize=8)

@@ -181,3 +181,32 @@ def test_theorem_5_3_with_location_dependent_blocks():
     # away from switching instants, the inverse Jacobian inverts the model Jacobian (interior block)
     Jm = lifted.jacobian(u)
     np.testing.assert_allclose((J @ Jm)[50:-50, 50:-50], np.eye(y.size)[50:-50, 50:-50], atol=1e-8)
+
+
+def test_jacobian_matches_closed_form_of_the_extraction():
+    """Extraction §2.7 [Derived]: du_k/dy_{j+1} = Cbar_q(k) T [[j<=k-1] As^(k-1-j) Bs ; -[k<=j<=M-2] Au^-(j-k+1) Bu]
+    + Dbar [j=k], built here with explicit matrix powers (independent of the recursions)."""
+    from sim_plants.printhead.reference import rest_to_rest
+
+    r = downsample(rest_to_rest(401, 0.001, 0.06, 0.1, 0.04, 0.05), 2)   # short trial: M = 200
+    inv = PWAStableInverse(control_model(r))
+    y = r[1:] + 3e-3 * np.sin(np.arange(r.size - 1) / 7.0)   # errors beyond 2 mm: both locations
+    q = inv.trajectories(y)[2]
+    assert set(np.unique(q)) == {0, 1}
+    M, s = inv.size, inv.n_s
+    As, Bs, Aui, Bu = inv.As[0], inv.Bs[0], inv.Au_inv[0], inv.Bu[0]
+    pow_s = [np.eye(s)]
+    pow_u = [np.eye(Aui.shape[0])]
+    for _ in range(M):
+        pow_s.append(As @ pow_s[-1])
+        pow_u.append(Aui @ pow_u[-1])
+    J = np.zeros((M, M))
+    for k in range(M):
+        for j in range(M):
+            col = np.zeros(inv.model.n_states)
+            if j <= k - 1:
+                col[:s] = pow_s[k - 1 - j] @ Bs
+            if k <= j <= M - 2:
+                col[s:] = -pow_u[j - k + 1] @ Bu
+            J[k, j] = inv.Ct[q[k]] @ col + (inv.explicit.Dbar[q[k]] if j == k else 0.0)
+    assert np.linalg.norm(inv.jacobian(y) - J) <= 1e-9 * np.linalg.norm(J)

@@ -147,6 +147,6 @@ def test_bad_input_is_refused_without_nan():
         setup.truth(r, model_error=-1.5)
     newton = setup.make_law("newton", r)
     # NMP control model: J is numerically singular / inv(J) overflows; refused, state kept, no NaN published
-    with pytest.raises(ValueError):
+    with pytest.raises(LawError, match="non-minimum-phase"):
         newton.update(np.zeros(r.size), setup.truth(r).run_trial(np.zeros(r.size)).output)
     assert newton.trial == 0

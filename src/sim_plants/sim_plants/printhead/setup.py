@@ -110,7 +110,18 @@ class PrintheadSetup(PlantSetup):
         if law == "ptype":
             return LiftedPTypeLaw(r_slow, Lifting(r_slow.size, 1), float(opts.get("gain", PARAMS["ptype_gain"])),
                                   **filt)
-        return NewtonLaw(r_slow, lifted, **filt)
+        return PrintheadNewtonLaw(r_slow, lifted, **filt)
+
+
+class PrintheadNewtonLaw(NewtonLaw):
+    """Newton ILC (3.15) with the failure on this NMP model reported by cause."""
+
+    def direction(self, u_l, y_l, e_l):
+        try:
+            return super().direction(u_l, y_l, e_l)
+        except np.linalg.LinAlgError as exc:
+            raise LawError("newton: the lifted Jacobian of the non-minimum-phase control model (zero -33.1) is "
+                           f"numerically singular ({exc}); Newton ILC (3.15) cannot invert it, use ililc") from exc
 
 
 def q_filter(gain: str = "unit") -> ZeroPhaseFilter:

@@ -166,7 +166,7 @@ def _location_dependent_model(steps=300):
 def test_theorem_5_3_with_location_dependent_blocks():
     model = _location_dependent_model()
     inv = PWAStableInverse(model)
-    assert not all(inv._shared.values())
+    assert not inv.location_independent
     k = np.arange(1, model.steps + 1)
     y = 2.0 * np.exp(-0.5 * ((k - 150) / 12.0) ** 2)
     xs, xu, q = inv.trajectories(y)

@@ -458,14 +458,13 @@ class PWAStableInverse(LiftedMap):
         pscale = max(1.0, float(np.max(np.abs(PT))))
         if switching == "stable" and n - s and np.max(np.abs(self.Pu)) > tol * pscale:
             raise PWAInverseError("switching depends on unstable modes (P T has nonzero unstable columns): A5.10a "
-                                  "fails, "
-                                  "Thm 5.3 does not apply; try switching='unstable' (Thm 5.4)")
+                                  "fails, Thm 5.3 does not apply; try switching='unstable' (Thm 5.4)")
         if switching == "unstable" and s and np.max(np.abs(self.Ps)) > tol * pscale:
             raise PWAInverseError("switching depends on stable modes (P T has nonzero stable columns): A5.10b fails, "
                                   "Thm 5.4 does not apply; try switching='stable' (Thm 5.3)")
         self.Au_inv = np.linalg.inv(self.Au)
-        self._shared = {name: _same(arr, tol) for name, arr in
-                        (("As", self.As), ("Bs", self.Bs), ("Fs", self.Fs))}
+        # stable blocks and forcing equal in every location: the forward pass needs no locations
+        self.location_independent = all(_same(arr, tol) for arr in (self.As, self.Bs, self.Fs))
         self._fwd = _SwitchedScanner(self.As)
         self._bwd = _SwitchedScanner(self.Au_inv)
         self._cache = (None, None)
@@ -522,7 +521,7 @@ class PWAStableInverse(LiftedMap):
     def _thm53(self, y):
         K, s = self.size, self.n_s
         m = self.model
-        if all(self._shared.values()):
+        if self.location_independent:
             xs = lti_scan(self.As[0], self.Bs[0] * y[:, None] + self.Fs[0], np.zeros(s), self._fwd.kernel(0))[:K]
             q = m.locations_of(xs, self.Ps)                        # eq. 5.59
         else:

@@ -121,9 +121,14 @@ class PicardStableInverse(CasadiLiftedMap):
         eta = ca.mtimes(ca.DM(self.dich.V), eta_t)
         u = _sx(f_u).map(M)(eta, preview, P).T
         super().__init__(lifting, y_l, u, name=self.name)
-        self._guard = None
-        if guard is not None:
-            self._guard = ca.Function("guard", [y_l], [_sx(guard).map(M)(eta, preview, P)])
+        self._guarded = False
+        if guard is not None:  # margins come out of the same evaluation as the value / JVP
+            margin = _sx(guard).map(M)(eta, preview, P)
+            v = ca.MX.sym("v", M)
+            self._functions.update(guard=ca.Function("guard", [y_l], [margin]),
+                                   value_g=ca.Function("value_g", [y_l], [u, margin]),
+                                   jvp_g=ca.Function("jvp_g", [y_l, v], [ca.jtimes(u, y_l, v), margin]))
+            self._guarded = True
 
     @staticmethod
     def _preview(y_l, mu, M):
@@ -156,21 +161,27 @@ class PicardStableInverse(CasadiLiftedMap):
             rows.append(ca.horzcat(*cols))
         return ca.vertcat(*rows)
 
-    def _check(self, y):
-        if self._guard is None:
+    def _check(self, y, margin=None):
+        if not self._guarded:
             return
-        margin = np.asarray(self._guard(y)).ravel()
+        margin = np.asarray(self._call("guard", y) if margin is None else margin).ravel()
         bad = np.flatnonzero(~(margin > 0.0))  # also catches NaN
         if bad.size:
             raise InversionError(f"{self.name}: {self.guard_message} (first at k={bad[0]})")
 
     def _value(self, y):
-        self._check(y)
-        return super()._value(y)
+        if not self._guarded:
+            return super()._value(y)
+        u, margin = self._call("value_g", y)
+        self._check(y, margin)
+        return np.asarray(u).ravel()
 
     def _jvp(self, y, v):
-        self._check(y)
-        return super()._jvp(y, v)
+        if not self._guarded:
+            return super()._jvp(y, v)
+        jv, margin = self._call("jvp_g", y, v)
+        self._check(y, margin)
+        return np.asarray(jv).ravel()
 
     def _vjp(self, y, w):
         self._check(y)

@@ -93,6 +93,10 @@ class CasadiLiftedMap(LiftedMap):
         The lifted value as a function of ``arg`` only (parameters embedded as constants).
     name : str
         Used in error messages.
+    expand_below : int
+        Functions of maps with M <= expand_below are expanded to CasADi SX on their first
+        evaluation: about 5x faster per trial, at a one-time cost (~0.5 s at M = 1000) and
+        memory that grow with M. Larger maps stay MX (O(M) memory).
 
     Notes
     -----
@@ -101,7 +105,7 @@ class CasadiLiftedMap(LiftedMap):
     ``casadi.jacobian`` on first use.
     """
 
-    def __init__(self, lifting: Lifting, arg, out, name: str = "lifted map"):
+    def __init__(self, lifting: Lifting, arg, out, name: str = "lifted map", expand_below: int = 4000):
         super().__init__(lifting)
         self.name = name
         if arg.shape != (lifting.size, 1) or out.shape != (lifting.size, 1):
@@ -109,19 +113,27 @@ class CasadiLiftedMap(LiftedMap):
         sym = type(arg).sym
         v = sym("v", lifting.size)
         self._arg_sym, self._out_sym = arg, out
-        self._f = ca.Function("value", [arg], [out])
-        self._fwd = ca.Function("jvp", [arg, v], [ca.jtimes(out, arg, v)])
-        self._rev = ca.Function("vjp", [arg, v], [ca.jtimes(out, arg, v, True)])
+        self._expand = lifting.size <= expand_below
+        self._functions = {"value": ca.Function("value", [arg], [out]),
+                           "jvp": ca.Function("jvp", [arg, v], [ca.jtimes(out, arg, v)]),
+                           "vjp": ca.Function("vjp", [arg, v], [ca.jtimes(out, arg, v, True)])}
         self._jac = None
 
+    def _call(self, key: str, *args):
+        """Evaluate the function ``key``, expanding it to SX on first use for small maps."""
+        f = self._functions[key]
+        if self._expand and not f.is_a("SXFunction"):
+            f = self._functions[key] = f.expand()
+        return f(*args)
+
     def _value(self, x):
-        return np.asarray(self._f(x)).ravel()
+        return np.asarray(self._call("value", x)).ravel()
 
     def _jvp(self, x, v):
-        return np.asarray(self._fwd(x, v)).ravel()
+        return np.asarray(self._call("jvp", x, v)).ravel()
 
     def _vjp(self, x, w):
-        return np.asarray(self._rev(x, w)).ravel()
+        return np.asarray(self._call("vjp", x, w)).ravel()
 
     def _jacobian(self, x):
         if self._jac is None:

@@ -23,8 +23,9 @@ sten_half_width       N_S of eq. (14) [samples]
 smoothing_time        standard deviation of the zero-phase Gaussian L(q) [s]
 pseudo_half_width     None = literal WVD (lag over the whole trial); int = pseudo-WVD half-width
 sign_at_zero          value of sgn(0) in (15) (-1 explores upward, 0 literal)
-certificate           "none" | "eigenvalue" (eq. 7/10) | "direct" (||A^n||_2 < 1, n = dwell, on the
-                      model) | "lyapunov" (Lemma 1: n* = ln kappa / ln(1/gamma) <= dwell; small N only)
+certificate           None (auto: "eigenvalue" if causal, else "none") | "none" | "eigenvalue" (eq. 7/10) |
+                      "direct" (||A^n||_2 < 1, n = dwell, on the model) | "lyapunov" (Lemma 1:
+                      n* = ln kappa / ln(1/gamma) <= dwell; small N only)
 ====================  ===========================================================================
 """
 
@@ -69,7 +70,7 @@ class AdaptiveQConfig:
     smoothing_time: float = 0.02
     pseudo_half_width: int | None = None
     sign_at_zero: float = -1.0
-    certificate: str = "eigenvalue"
+    certificate: str | None = None  # None: "eigenvalue" for causal Q, "none" for non-causal (no theorem covers it)
 
     @classmethod
     def from_options(cls, options: dict | None) -> AdaptiveQConfig:
@@ -92,13 +93,14 @@ class AdaptiveQConfig:
             raise LawError(f"initial bandwidth Omega_0={self.omega0:.6g} rad/s outside [Omega_min, Omega_max]")
         if int(self.dwell) < 1:
             raise LawError(f"dwell time must be >= 1 trial, got {self.dwell}")
-        if self.certificate not in CERTIFICATES:
-            raise LawError(f"certificate {self.certificate!r} unknown; choose one of {', '.join(CERTIFICATES)}")
+        certificate = self.certificate or ("eigenvalue" if self.causal else "none")
+        if certificate not in CERTIFICATES:
+            raise LawError(f"certificate {certificate!r} unknown; choose one of {', '.join(CERTIFICATES)}")
         if self.level is None and not self.level_fraction > 0:
             raise LawError(f"level fraction must be > 0, got {self.level_fraction}")
         width = self.width or default_width(sample_time, max(self.omega_min, 0.5 * self.omega0))
         return AdaptiveQConfig(**{**self.__dict__, "width": int(width), "dwell": int(self.dwell),
-                                  "causal": bool(self.causal)})
+                                  "causal": bool(self.causal), "certificate": certificate})
 
 
 class AdaptiveQLaw(PDTypeLaw):

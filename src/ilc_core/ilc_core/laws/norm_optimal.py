@@ -18,6 +18,7 @@ import numpy as np
 
 from ilc_core.law import Law, LawError
 from ilc_core.lifted import LiftedLTI
+from ilc_core.qfilter import TimeVaryingQ
 
 
 class NormOptimalLaw(Law):
@@ -31,12 +32,14 @@ class NormOptimalLaw(Law):
         Control model with a state-space realisation (``LiftedLTI.from_transfer_function``).
     weight_error, weight_input, weight_change : float
         q_e, r, s >= 0 with r + s > 0 [1 / unit^2 of error, input, input change].
+    qfilter : TimeVaryingQ, optional
+        Robustness filter applied to the optimum, u_{j+1} = Q u*_{j+1} (as Q in Bristow eq. 5); None = I.
     """
 
     name = "norm-optimal"
 
     def __init__(self, reference, model: LiftedLTI, weight_error: float = 1.0, weight_input: float = 0.0,
-                 weight_change: float = 1e-2):
+                 weight_change: float = 1e-2, qfilter: TimeVaryingQ | None = None):
         super().__init__(reference)
         if model.n_samples != self.n_samples:
             raise LawError(f"model has N={model.n_samples}, reference has N={self.n_samples}")
@@ -45,6 +48,9 @@ class NormOptimalLaw(Law):
         weights = np.array([weight_error, weight_input, weight_change], dtype=np.float64)
         if not np.all(np.isfinite(weights)) or np.any(weights < 0) or weights[1] + weights[2] <= 0:
             raise LawError(f"norm-optimal weights (q_e, r, s) = {tuple(weights)} must be >= 0 with r + s > 0")
+        if qfilter is not None and qfilter.n_samples != self.n_samples:
+            raise LawError(f"Q-filter has N={qfilter.n_samples}, reference has N={self.n_samples}")
+        self.q = qfilter
         self.model = model
         self.weight_error, self.weight_input, self.weight_change = map(float, weights)
         self._riccati()
@@ -90,4 +96,5 @@ class NormOptimalLaw(Law):
 
     def _update(self, u, y):
         z = self.model.align(self.error(y)) + self.model.apply(u)  # target of P u_{j+1}
-        return self.solve(z, u)
+        u_opt = self.solve(z, u)
+        return u_opt if self.q is None else self.q.apply(u_opt)

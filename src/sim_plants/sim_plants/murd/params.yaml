@@ -21,26 +21,26 @@ path:                         # 3-D woodpile lattice: layer 0 raster along X, la
 
 axes:
   x:
-    wn_hz: 24.3               # [Hz] closed-loop natural frequency (calibrated)
+    wn_hz: 23.0               # [Hz] closed-loop natural frequency (calibrated)
     zeta: 0.7
-    coulomb: 0.46             # [m/s^2] Coulomb friction (acceleration per unit mass; calibrated)
-    static: 0.64              # [m/s^2] stiction / Stribeck peak (1.4 x Coulomb)
+    coulomb: 0.30             # [m/s^2] Coulomb friction (acceleration per unit mass; calibrated)
+    static: 0.345             # [m/s^2] stiction / Stribeck peak (1.15 x Coulomb)
     stribeck_velocity: 5.0e-4 # [m/s]
     viscous: 2.0              # [1/s] unmodelled viscous coefficient
-    mode_hz: 110.0            # [Hz] unmodelled mode between loop and encoder
-    mode_zeta: 0.08
+    mode_hz: 120.0            # [Hz] unmodelled mode between loop and encoder
+    mode_zeta: 0.12
     quantum: 1.0e-6           # [m] encoder resolution (paper: 1 um)
     noise: 2.0e-7             # [m] std of non-repeating position noise
     input_limit: 5.0e-3       # [m] |u| saturation
   y:
-    wn_hz: 66.0               # stiffer loop, friction-dominated error (calibrated)
+    wn_hz: 70.0               # stiffer loop, friction-dominated error (calibrated)
     zeta: 0.7
-    coulomb: 6.0
-    static: 8.4
+    coulomb: 7.0
+    static: 8.05
     stribeck_velocity: 5.0e-4
     viscous: 2.0
-    mode_hz: 180.0
-    mode_zeta: 0.08
+    mode_hz: 200.0
+    mode_zeta: 0.12
     quantum: 1.0e-6
     noise: 2.0e-7
     input_limit: 5.0e-3
@@ -59,16 +59,17 @@ axes:
 
 laws:                         # defaults of the learning laws (PD gains and adaptation are not in the paper)
   kp: 0.5                     # l_e(0) = kp + kd, l_e(1) = -kd (eq. 8)
-  kd: 5.0
+  kd: 2.0
   omega0_hz: 5.0              # initial low bandwidth
   omega_min_hz: 5.0
   omega_max_hz: 150.0
   dwell: 15                   # paper: n_bar = 15
-  level_fraction: 0.02        # c = fraction of max W of the first adapted error
+  level_fraction: 0.003       # c = fraction of max W of the first adapted error
   sten_half_width: 40         # N_S [samples]
   smoothing_time: 0.02        # [s] std of L(q)
   pseudo_half_width: null     # null = literal WVD
-  certificate: eigenvalue
+  certificate: null           # auto: eigenvalue (eq. 10) for causal Q, none for non-causal
   weight_error: 1.0           # norm-optimal q_e, r, s
   weight_input: 0.0
-  weight_change: 0.01
+  weight_change: 0.1
+  norm_optimal_q_hz: 40.0     # fixed non-causal Gaussian robustness Q of norm-optimal ILC [Hz]

@@ -5,7 +5,8 @@ defaults are the ``laws`` block of params.yaml, overridden per axis by ``axes.<a
 
 * ptype:         gain (default kp)
 * pd:            kp, kd, q_hz (fixed causal Gaussian Q bandwidth [Hz]; 0 = no Q; default omega0_hz)
-* norm-optimal:  weight_error, weight_input, weight_change
+* norm-optimal:  weight_error, weight_input, weight_change, q_hz (fixed non-causal Gaussian robustness Q
+  [Hz]; 0 = none; default norm_optimal_q_hz)
 * adaptive-q, adaptive-q-noncausal: kp, kd, omega0_hz, omega_min_hz, omega_max_hz, width, dwell, level,
   level_fraction, sten_half_width, smoothing_time, pseudo_half_width, sign_at_zero, certificate
   (see ilc_core.laws.adaptive_q); the law name sets causal / non-causal.
@@ -41,7 +42,7 @@ _ADAPTIVE_KEYS = {"kp", "kd", "omega0_hz", "omega_min_hz", "omega_max_hz", "widt
                   "level_fraction", "sten_half_width", "smoothing_time", "pseudo_half_width", "sign_at_zero",
                   "certificate"}
 _OPTION_KEYS = {"none": set(), "ptype": {"gain"}, "pd": {"kp", "kd", "q_hz"},
-                "norm-optimal": {"weight_error", "weight_input", "weight_change"},
+                "norm-optimal": {"weight_error", "weight_input", "weight_change", "q_hz"},
                 "adaptive-q": _ADAPTIVE_KEYS, "adaptive-q-noncausal": _ADAPTIVE_KEYS}
 
 
@@ -56,8 +57,7 @@ def law_options(axis: str, law: str, options: dict | None) -> dict:
     unknown = sorted(set(options or {}) - allowed)
     if unknown:
         raise LawError(f"unknown option(s) {', '.join(unknown)} for law {law!r}; allowed: {', '.join(sorted(allowed))}")
-    merged = {**PARAMS["laws"], **PARAMS["axes"][axis].get("laws", {}), **(options or {})}
-    return merged
+    return {**PARAMS["laws"], **PARAMS["axes"][axis].get("laws", {}), **(options or {})}
 
 
 def build_law(axis: str, law: str, reference, options: dict | None = None) -> Law:
@@ -71,18 +71,23 @@ def build_law(axis: str, law: str, reference, options: dict | None = None) -> La
     if law == "ptype":
         return PTypeLaw(reference, gain=float(opts.get("gain", kp)), relative_degree=model.relative_degree)
     if law == "pd":
-        q_hz = float(opts.get("q_hz", opts["omega0_hz"]))
-        q = None
-        if q_hz > 0:
-            omega = 2 * math.pi * q_hz
-            q = TimeVaryingQ(omega, SAMPLE_TIME, default_width(SAMPLE_TIME, omega), n_samples=reference.size)
+        q = fixed_q(float(opts.get("q_hz", opts["omega0_hz"])), reference.size, causal=True)
         return PDTypeLaw(reference, model, kp, kd, q)
     if law == "norm-optimal":
+        q = fixed_q(float(opts.get("q_hz", opts["norm_optimal_q_hz"])), reference.size, causal=False)
         return NormOptimalLaw(reference, model, float(opts["weight_error"]), float(opts["weight_input"]),
-                              float(opts["weight_change"]))
+                              float(opts["weight_change"]), q)
     cfg = {k: v for k, v in opts.items() if k in _ADAPTIVE_KEYS - {"kp", "kd"}}
     config = AdaptiveQConfig.from_options({**cfg, "causal": law == "adaptive-q"})
     return AdaptiveQLaw(reference, model, kp, kd, config)
+
+
+def fixed_q(hz: float, n: int, causal: bool) -> TimeVaryingQ | None:
+    """Constant-bandwidth Gaussian Q (eq. 11) at ``hz`` [Hz]; None for hz <= 0 (Q = I)."""
+    if hz <= 0:
+        return None
+    omega = 2 * math.pi * hz
+    return TimeVaryingQ(omega, SAMPLE_TIME, default_width(SAMPLE_TIME, omega), causal, n_samples=n)
 
 
 def axis_truth(axis: str, reference, seed: int = 0, model_error: float | None = None) -> AxisPlant:

@@ -159,3 +159,11 @@ def test_cli_experiment_json():
     assert result["plant"] == "cart-pendulum" and result["law"] == "ililc"
     nr = [t["nrmse"] for t in result["trials"]]
     assert nr[2] < 0.1 * nr[0]
+
+
+def test_ililc_learning_matrix_jvp_equals_the_dense_jacobian():
+    inv = SETUP.inverse(REF)
+    y = REF[2:] + 5e-5 * np.random.default_rng(0).standard_normal(REF.size - 2)
+    e = 1e-3 * np.random.default_rng(1).standard_normal(REF.size - 2)
+    L = inv.jacobian(y)  # eq. 4.19, dense oracle
+    assert np.linalg.norm(inv.jvp(y, e) - L @ e) <= 1e-9 * np.linalg.norm(L @ e)

@@ -71,10 +71,13 @@ def grid_search_buildup(params: EjetParams, experiments: Sequence[BuildupExperim
 
 
 def _lstsq(A, b):
+    """Least squares with column scaling (flows ~1e-12 m^3/s next to inputs ~1e6 V^2)."""
     A, b = np.asarray(A, float), np.asarray(b, float)
     if A.shape[0] < A.shape[1]:
         raise ValueError(f"least squares needs at least {A.shape[1]} samples, got {A.shape[0]}")
-    return np.linalg.lstsq(A, b, rcond=None)[0]
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    return np.linalg.lstsq(A / scale, b, rcond=None)[0] / scale
 
 
 def fit_flow_jetting(dQ_trials, u_trials) -> tuple[float, float, float]:
@@ -121,9 +124,10 @@ def fit_meniscus_jetting(dh_trials, u_delayed_trials, h_N, h_star, V_h, V_l) -> 
     c = h_N - 0.95 * h_star
     theta = _lstsq(A, b)
     if g @ theta > c:
-        H = A.T @ A
-        kkt = np.block([[H, g[:, None]], [g[None, :], np.zeros((1, 1))]])
-        theta = np.linalg.solve(kkt, np.concatenate([A.T @ b, [c]]))[:2]
+        S = np.diag(1.0 / np.linalg.norm(A, axis=0))  # theta = S phi, scaled KKT system
+        As, gs = A @ S, g @ S
+        kkt = np.block([[As.T @ As, gs[:, None]], [gs[None, :], np.zeros((1, 1))]])
+        theta = S @ np.linalg.solve(kkt, np.concatenate([As.T @ b, [c]]))[:2]
     return float(theta[0]), float(theta[1])
 
 

@@ -6,7 +6,8 @@
   n ~ 1000 and n = 100 000 (target <= 10 ms and <= 1 s), with the one-time build times and
   the first update (which expands the CasADi functions to SX for n <= 4000).
 - Newton (dense Jacobian + inverse) per-trial time and memory up to the largest n tried.
-Memory is the increase of the process's peak RSS (MiB) over each stage, stages ordered by size.
+Memory: the process's peak RSS (MiB) after each stage; stages run in order of growing memory,
+so each figure is that stage's peak (``baseline_rss_mib`` is the peak before any stage).
 """
 
 from __future__ import annotations
@@ -55,7 +56,6 @@ def msd_synthesis() -> float:
 def per_trial(n: int, repeat: int) -> dict:
     setup = CartPendulumSetup()
     r = cart_reference(n)
-    m0 = peak_mib()
     t0 = time.perf_counter()
     ililc = IlilcLaw(r, setup.inverse(r))
     build_ililc = time.perf_counter() - t0
@@ -68,24 +68,25 @@ def per_trial(n: int, repeat: int) -> dict:
     first_grad, t_grad = timed(lambda: gradient.update(u, y), repeat)
     return {"n": n, "ililc_update_s": t_ililc, "gradient_update_s": t_grad, "ililc_build_s": build_ililc,
             "gradient_build_s": build_gradient, "ililc_first_update_s": first_ililc,
-            "gradient_first_update_s": first_grad, "peak_rss_increase_mib": peak_mib() - m0}
+            "gradient_first_update_s": first_grad, "peak_rss_mib": peak_mib()}
 
 
 def dense_newton(n: int) -> dict:
     setup = CartPendulumSetup()
     r = cart_reference(n)
     law = NewtonLaw(r, setup.control_model(r), track_condition=False)
-    m0 = peak_mib()
     y = r.copy()
     _, t = timed(lambda: law.direction(np.zeros(n - 2), y[2:], r[2:] - y[2:]))
-    return {"n": n, "newton_update_s": t, "peak_rss_increase_mib": peak_mib() - m0,
+    return {"n": n, "newton_update_s": t, "peak_rss_mib": peak_mib(),
             "matrix_mib": 2 * 8 * (n - 2) ** 2 / 2**20}
 
 
 def main():
-    out = {"msd_synthesis_s": msd_synthesis(), "msd_synthesis_dissertation_s": 29.0}
-    out["per_trial"] = [per_trial(1001, 20), per_trial(100_001, 2)]
+    out = {"baseline_rss_mib": peak_mib()}
+    out["msd_synthesis_s"], out["msd_synthesis_dissertation_s"] = msd_synthesis(), 29.0
+    small = per_trial(1001, 20)
     out["dense_newton"] = [dense_newton(n) for n in (1001, 2001, 4001)]
+    out["per_trial"] = [small, per_trial(100_001, 2)]
     print(json.dumps(out))
 
 

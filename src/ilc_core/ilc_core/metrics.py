@@ -1,7 +1,8 @@
 """Error metrics of one trial; the one place where they are defined.
 
-e = r - y. NRMSE = RMS(e) / RMS(r) (normalised by the reference's RMS, as Spiegel's
-Table 5.2 uses it); for a zero reference the plain RMS is returned.
+e = r - y. NRMSE = RMS(e) / ||r||_inf, the normalisation of Spiegel eq. (4.59) and (5.86)
+(Table 5.2, the Ch. 3 "amplitude of r" convention); for a zero reference the plain RMS is
+returned. Peak error = max |e|.
 """
 
 import numpy as np
@@ -18,9 +19,10 @@ def max_abs(x) -> float:
 
 
 def nrmse(reference, output) -> float:
+    """RMS(r - y) / max|r| (Spiegel 4.59 / 5.86)."""
     r = np.asarray(reference, dtype=np.float64)
     e = r - np.asarray(output, dtype=np.float64)
-    scale = rms(r)
+    scale = max_abs(r)
     return rms(e) / scale if scale > 0 else rms(e)
 
 

@@ -3,8 +3,7 @@
 Metric (5.86): NRMSE = RMS_{k in [0, N]}(e_k) / ||r||_inf with e = r - y on the truth-rate
 (1 ms) samples, y the measured position (the ILILC plateau is "determined by the noise
 injected", Fig. 5.5; the same convention as Ch. 4's e = r - y - w_y), plus max |e_k|.
-Note that ``ilc_core.metrics.nrmse`` normalises by RMS(r) instead; this module is the one
-place of the Table 5.2 normalisation.
+This is ``ilc_core.metrics.nrmse`` (the project's one NRMSE definition).
 
 Run ``python -m sim_plants.printhead.reproduction`` to re-tune gamma and P (a few hundred
 truth trials, about a minute) and print the Table 5.2 rows as JSON.
@@ -14,8 +13,7 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
-
+from ilc_core.metrics import trial_metrics
 from sim_plants.printhead.setup import PrintheadSetup
 
 TRIALS = 9            # 9 trials, 8 learning updates (§5.4.3)
@@ -31,9 +29,8 @@ TABLE_5_2 = {         # dissertation values: NRMSE, peak error [m]
 
 def spiegel_metrics(reference, output) -> tuple[float, float]:
     """(NRMSE of eq. 5.86, peak error [m]) of one truth-rate trial."""
-    r = np.asarray(reference, dtype=np.float64)
-    e = r - np.asarray(output, dtype=np.float64)
-    return float(np.sqrt(np.mean(e * e)) / np.max(np.abs(r))), float(np.max(np.abs(e)))
+    m = trial_metrics(reference, output)
+    return m["nrmse"], m["max_abs"]
 
 
 def run_law(law: str, trials: int = TRIALS, seed: int = 0, options: dict | None = None, setup=None) -> list:

@@ -101,7 +101,7 @@ class EjetControlModel:
             E_eq = ph.field_equilibrium(p)
             E_t = (E - p.c_Eeq * E_eq) / c_dE + E_eq  # invert eq. 2.14
             V = ca.fmax(E_t * ph.curvature_radius(p, h) * ca.log(ph.log_argument(p, h)) / 2, 0.0)  # invert 2.13
-            return V**2 - p.V_l**2
+            return V**2 - _V2_FLOOR - p.V_l**2  # undo the forward model's floor
 
         q_n = (Q_next - Q) / T
         u2 = ((q_n - q) / T - p.a_Q1 * q - p.a_Q0 * (Q - p.Q_f)) / p.b_Q

@@ -33,7 +33,7 @@ jetting:                 # data-driven jetting location (eq. 2.23-2.32), all SUR
 simulation:
   sample_time: 5.0e-5    # [s] T_s (table); control and measurement rate
   rk4_step: 1.0e-7       # [s] truth RK4 step (Sec. 2.2.2.2)
-  duration: 1.465e-2     # [s] one trial = one ejection, 0 .. 14.65 ms (Sec. 2.2.3.2) -> 293 samples
+  duration: 1.465e-2     # [s] one trial = one ejection, t = 0 .. 14.65 ms (Sec. 2.2.3.2): 294 samples, 146 500 RK4 steps
   supply_voltage: [0.0, 2000.0]   # [V] amplifier range; u = V^2 - V_l^2 is saturated to it
   pulse: {V_h: 1150.0, T_p: 2.0e-3}   # nominal DoD pulse (Table 2.2, Fig. 2.8 case)
   volume_noise: 1.0e-19  # [m^3] SURROGATE std of the volume measurement (1e-4 pL; see docs/ejet.md)

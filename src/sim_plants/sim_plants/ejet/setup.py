@@ -117,7 +117,7 @@ class EjetSetup(PlantSetup):
 
     def __init__(self):
         self.params = EjetParams.from_file()
-        self.n_samples = int(round(SIM["duration"] / SIM["sample_time"]))
+        self.n_samples = int(round(SIM["duration"] / SIM["sample_time"])) + 1  # t = 0 .. 14.65 ms inclusive
 
     def default_reference(self):
         """Volume of the nominal truth (no model error, no noise) under the nominal pulse."""

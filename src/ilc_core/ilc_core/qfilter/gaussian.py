@@ -9,7 +9,7 @@ Rows near the trial start are truncated, not renormalised (extraction recommenda
 every row sums to at most 1. The non-causal variant is the two-sided kernel over -M..M,
 normalised over -M..M and truncated at both trial ends (extraction §2.4).
 
-Storage is the N x (M+1) (or N x (2M+1)) tap array; products cost O(N M).
+Storage is the (M+1) x N (or (2M+1) x N) tap array, one contiguous row per lag; products cost O(N M).
 """
 
 from __future__ import annotations
@@ -80,8 +80,13 @@ class TimeVaryingQ:
         self.sample_time = float(sample_time)
         self.width = int(width)
         self.causal = bool(causal)
-        self.taps = gaussian_taps(self.omega, sample_time, self.width, causal)
+        self._lag_taps = np.ascontiguousarray(gaussian_taps(self.omega, sample_time, self.width, causal).T)
         self._lags = range(0 if causal else -self.width, self.width + 1)
+
+    @property
+    def taps(self) -> np.ndarray:
+        """Tap array (N, number of lags): row k holds q_k(l) for the lags in order (a view)."""
+        return self._lag_taps.T
 
     @property
     def n_samples(self) -> int:
@@ -89,39 +94,39 @@ class TimeVaryingQ:
 
     def diagonal(self) -> np.ndarray:
         """q_k(0) for every row (the diagonal of Q, used by eq. 10)."""
-        return self.taps[:, 0 if self.causal else self.width].copy()
+        return self._lag_taps[0 if self.causal else self.width].copy()
 
     def apply(self, x) -> np.ndarray:
         """(Q x)(k) = sum_l q_k(l) x(k - l), samples outside the trial taken as zero; O(N M)."""
         x = np.asarray(x, dtype=np.float64)
         n, y = x.size, np.zeros(x.size)
-        for j, l in enumerate(self._lags):
+        for w, l in zip(self._lag_taps, self._lags):  # one contiguous tap vector per lag
             if l >= 0:
-                y[l:] += self.taps[l:, j] * x[: n - l]
+                y[l:] += w[l:] * x[: n - l]
             else:
-                y[: n + l] += self.taps[: n + l, j] * x[-l:]
+                y[: n + l] += w[: n + l] * x[-l:]
         return y
 
     def apply_transpose(self, x) -> np.ndarray:
         """Q^T x; O(N M)."""
         x = np.asarray(x, dtype=np.float64)
         n, y = x.size, np.zeros(x.size)
-        for j, l in enumerate(self._lags):
+        for w, l in zip(self._lag_taps, self._lags):
             if l >= 0:
-                y[: n - l] += self.taps[l:, j] * x[l:]
+                y[: n - l] += w[l:] * x[l:]
             else:
-                y[-l:] += self.taps[: n + l, j] * x[: n + l]
+                y[-l:] += w[: n + l] * x[: n + l]
         return y
 
     def to_sparse(self) -> sparse.csr_matrix:
         """Q as a sparse banded matrix (certificates on moderate N)."""
         n = self.n_samples
         rows, cols, vals = [], [], []
-        for j, l in enumerate(self._lags):
+        for w, l in zip(self._lag_taps, self._lags):
             k = np.arange(max(l, 0), min(n, n + l))
             rows.append(k)
             cols.append(k - l)
-            vals.append(self.taps[k, j])
+            vals.append(w[k])
         return sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
 
     def matrix(self) -> np.ndarray:

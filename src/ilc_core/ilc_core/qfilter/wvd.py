@@ -24,7 +24,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.fft import next_fast_len, rfft
 
-_CHUNK_ELEMENTS = 2_000_000  # rows * lags per chunk
+_CHUNK_ELEMENTS = 500_000  # rows * lags per chunk: about 16 MB of FFT output whatever N
 
 
 def lag_half_width(n_samples: int, pseudo_half_width: int | None) -> int:

@@ -4,27 +4,30 @@ Subscriptions are raw (the CDR bytes are written without deserialising). Topics 
 the ``topics`` parameter or, by default, every topic of the suite's three message types that
 appears in the graph (re-checked every ``discovery_period`` s). The subscription callback only
 queues the bytes; a writer thread writes them (ilc_nodes.bag). The queue is bounded
-(``queue_size`` messages): when it is full the callback waits, which back-pressures DDS
+(``queue_size`` messages, ``queue_bytes`` bytes): when it is full the callback waits, which back-pressures DDS
 (reliable QoS), and the logger says so; lost samples reported by the middleware are counted
 and logged. A chunk is closed at least every ``flush_period`` s. SIGINT/SIGTERM drain the queue
 and finalise the bag (summary, footer, metadata.yaml).
 
 Parameters: output (bag directory; default ilc_log_<UTC time>), topics (string array),
-compression (zstd|lz4|none), chunk_size [bytes], flush_period [s], queue_size, discovery_period [s].
+compression (zstd|lz4|none), chunk_size [bytes], flush_period [s], queue_size [messages],
+queue_bytes [bytes], discovery_period [s].
 """
 
 from __future__ import annotations
 
 import datetime
 import queue
+import signal
 import sys
 import threading
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from ilc_nodes.bag import BagWriter, qos_yaml
 
@@ -51,9 +54,13 @@ class TrialLoggerNode(Node):
         queue_size = int(p("queue_size", 256).value)
         discovery_period = float(p("discovery_period", 0.5).value)
         self.bag = BagWriter(output, compression=compression, chunk_size=chunk_size)
+        self.queue_bytes = int(p("queue_bytes", 256 << 20).value)
         self.queue: queue.Queue = queue.Queue(maxsize=max(1, queue_size))
+        self._pending = 0  # bytes queued, bounded by queue_bytes
+        self._pending_cond = threading.Condition()
         self.subs: dict[str, object] = {}
         self.lost = 0
+        self.received = 0
         self.waits = 0
         self.max_fill = 0
         self._last_warn = 0.0
@@ -104,18 +111,28 @@ class TrialLoggerNode(Node):
 
     # --- callbacks: wiring only ---------------------------------------------------------------
     def _on_message(self, cid: int, data: bytes) -> None:
+        self.received += 1
         item = (cid, data, time.time_ns())
+        with self._pending_cond:
+            if self._pending and self._pending + len(data) > self.queue_bytes:
+                self._back_pressure("bytes")
+                self._pending_cond.wait_for(lambda: not self._pending or self._pending + len(data) <= self.queue_bytes)
+            self._pending += len(data)
         try:
             self.queue.put_nowait(item)
         except queue.Full:
-            self.waits += 1
-            now = time.monotonic()
-            if now - self._last_warn > 1.0:
-                self._last_warn = now
-                self.get_logger().warning(f"back-pressure: write queue full ({self.queue.maxsize} messages); "
-                                          f"waiting for the writer ({self.waits} waits so far)")
+            self._back_pressure("messages")
             self.queue.put(item)
         self.max_fill = max(self.max_fill, self.queue.qsize())
+
+    def _back_pressure(self, what: str) -> None:
+        # The callback waits for the writer: DDS (reliable) holds further samples meanwhile.
+        self.waits += 1
+        now = time.monotonic()
+        if now - self._last_warn > 1.0:
+            self._last_warn = now
+            self.get_logger().warning(f"back-pressure: write queue full ({self.queue.maxsize} messages / "
+                                      f"{self.queue_bytes >> 20} MiB); waiting for the writer ({self.waits} waits)")
 
     def _on_lost(self, topic: str, info) -> None:
         n = int(getattr(info, "total_count_change", 1) or 1)
@@ -131,6 +148,9 @@ class TrialLoggerNode(Node):
                 cid, data, t_ns = self.queue.get(timeout=0.05)
                 self.bag.write(cid, data, t_ns)
                 dirty = True
+                with self._pending_cond:
+                    self._pending -= len(data)
+                    self._pending_cond.notify_all()
             except queue.Empty:
                 if self._stop.is_set():
                     break
@@ -149,12 +169,21 @@ class TrialLoggerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    # Own SIGINT/SIGTERM handling: on a stop request the logger first takes every sample the
+    # middleware has already received (acknowledged to the publisher), then finalises the bag.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     node = None
     code = 0
     try:
         node = TrialLoggerNode()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        drain(executor, node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, OSError) as exc:
@@ -167,6 +196,17 @@ def main(args=None):
         if rclpy.ok():
             rclpy.shutdown()
     sys.exit(code)
+
+
+def drain(executor, node, quiet: float = 0.15, limit: float = 1.5) -> None:
+    """Keep taking messages until none arrived for ``quiet`` s (at most ``limit`` s: a live
+    publisher does not hold the logger up)."""
+    end = time.monotonic() + limit
+    last, quiet_until = node.received, time.monotonic() + quiet
+    while time.monotonic() < min(quiet_until, end):
+        executor.spin_once(timeout_sec=0.05)
+        if node.received != last:
+            last, quiet_until = node.received, time.monotonic() + quiet
 
 
 if __name__ == "__main__":

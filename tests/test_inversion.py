@@ -187,3 +187,18 @@ def test_picard_guard_and_unit_circle_errors():
     marginal = ca.Function("fe", [e, Y, p], [ca.vertcat(e[0] + Y[2], 0.5 * e[1])])
     with pytest.raises(InversionError, match="unit circle"):
         PicardStableInverse(marginal, f_u, 50, 2)
+
+
+def test_picard_without_zero_dynamics_is_the_exact_inverse():
+    # y(k+2) = 2 y(k+1) - y(k) + Ts^2 (u(k) - y(k)^3): n_eta = 0, the inverse is explicit (4.4)
+    Ts, n = 0.1, 60
+    e, Y, p = ca.MX.sym("e", 0), ca.MX.sym("Y", 3), ca.MX.sym("p", 0)
+    f_eta = ca.Function("fe", [e, Y, p], [ca.MX(0, 1)])
+    f_u = ca.Function("fu", [e, Y, p], [(Y[2] - 2 * Y[1] + Y[0]) / Ts**2 + Y[0] ** 3])
+    inv = PicardStableInverse(f_eta, f_u, n, 2)
+    r = 0.5 * _bump(n, 5, 5)
+    u = inv.value(r[2:])
+    y = np.zeros(n)
+    for k in range(n - 2):
+        y[k + 2] = 2 * y[k + 1] - y[k] + Ts**2 * (u[k] - y[k] ** 3)
+    np.testing.assert_allclose(y, r, atol=1e-12)

@@ -75,9 +75,11 @@ def test_lti_stable_inverse_reproduces_the_reference(terminal):
     assert np.max(np.abs(y1 - r_early)) > 1e3 * np.max(np.abs(y0 - r))
 
 
-def test_lti_inverse_products_agree_with_dense():
+@pytest.mark.parametrize("terminal", ["beyond", "at"])
+@pytest.mark.parametrize("zero_initial", [False, True])
+def test_lti_inverse_products_agree_with_dense(terminal, zero_initial):
     n = 200
-    inv = LtiStableInverse(A_APP, B_APP, C_APP, n)
+    inv = LtiStableInverse(A_APP, B_APP, C_APP, n, terminal=terminal, zero_initial=zero_initial)
     rng = np.random.default_rng(1)
     y, v, w = (rng.standard_normal(n - 1) for _ in range(3))
     J = inv.jacobian(y)

@@ -106,7 +106,24 @@ class LtiStableInverse(LiftedMap):
         return self._solve(v)
 
     def _vjp(self, y, w):
-        return self._jacobian(y).T @ w
+        """J^T w by the adjoint recursions of eq. 4.40-4.41, O(M)."""
+        M, ns = self.size, self.dich.n_stable
+        Cs, Cu = self._Ct[0, :ns], self._Ct[0, ns:]
+        Bs, Bu = self._Bt[:ns, 0], self._Bt[ns:, 0]
+        ws = w.copy()
+        if self.zero_initial:
+            ws[0] = 0.0  # the state at k = 0 is forced to 0: u(0) = Dbar y(0) only
+        out = self._Dbar * w
+        lam = np.zeros(ns)
+        for j in range(M - 2, -1, -1):  # stable: lam(j) = A_s^T lam(j+1) + C_s^T w(j+1)
+            lam = self.dich.A_s.T @ lam + Cs * ws[j + 1]
+            out[j] += Bs @ lam
+        last = M - 1 if self.terminal == "at" else M
+        mu_ = np.zeros(Cu.size)
+        for j in range(last):  # unstable: mu(j) = A_u^-T (mu(j-1) + C_u^T w(j))
+            mu_ = self._Au_inv.T @ (mu_ + Cu * ws[j])
+            out[j] -= Bu @ mu_
+        return out
 
     def _jacobian(self, y):
         return self._solve(np.eye(self.size))

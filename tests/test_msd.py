@@ -1,12 +1,17 @@
 """Piecewise mass-spring-damper of Spiegel Ch. 3 (eq. 3.16-3.24): closed-form hybrid model,
 Newton ILC convergence (Sec. 3.3.3) with a reduced model-error sweep."""
 
+import json
+import os
+import subprocess
+
 import numpy as np
 import pytest
 
 from sim_plants.msd import model as msd
 from sim_plants.msd.setup import NOMINAL, PARAMS, TS, MsdSetup
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SETUP = MsdSetup()
 REF = SETUP.default_reference()
 
@@ -71,3 +76,10 @@ def test_newton_ilc_converges_in_every_run_up_to_15_percent_model_error():
             nr = _newton_run(SETUP.truth(REF, seed=seed, model_error=norm), 20)
             assert nr[-1] < 0.005, f"||e|| = {norm:.3f}: final NRMSE {nr[-1]:.2e}"
             assert nr[-1] < 0.02 * nr[0]
+
+
+def test_cli_experiment_json():
+    out = subprocess.run([os.path.join(ROOT, "ilc"), "experiment", "msd", "--law", "newton", "--trials", "3",
+                          "--model-error", "0", "--json"], capture_output=True, text=True, timeout=120, check=True)
+    result = json.loads(out.stdout)
+    assert result["plant"] == "msd" and len(result["trials"]) == 3 and len(result["update_seconds"]) == 3

@@ -27,7 +27,7 @@ import numpy as np
 import scipy.optimize as sopt
 
 from ilc_core.inversion.decouple import InversionError, dichotomy
-from ilc_core.nonlinear.lifted import CasadiLiftedMap
+from ilc_core.nonlinear.lifted import CasadiLiftedMap, as_sx
 from ilc_core.nonlinear.lifting import Lifting
 
 
@@ -46,19 +46,11 @@ def _linearisation(f_eta: ca.Function, n_eta: int, n_y: int, p0: np.ndarray) -> 
     return np.asarray(jac(np.zeros(n_eta), y_dag))
 
 
-def _sx(f: ca.Function) -> ca.Function:
-    """The per-step function as SX (fast virtual machine) when it can be expanded."""
-    try:
-        return f.expand()
-    except RuntimeError:
-        return f
-
-
 def _linear_scan(A: np.ndarray, W, reverse: bool):
     """Columns of x(k+1) = A x(k) + W(:, k) from x = 0 (a CasADi mapaccum), in scan order."""
     n, m = A.shape[0], W.shape[1]
     x, w = ca.MX.sym("x", n), ca.MX.sym("w", n)
-    scan = _sx(ca.Function("lin", [x, w], [ca.mtimes(ca.DM(A), x) + w])).mapaccum("scan", m)
+    scan = as_sx(ca.Function("lin", [x, w], [ca.mtimes(ca.DM(A), x) + w])).mapaccum("scan", m)
     cols = list(range(m - 1, -1, -1)) if reverse else list(range(m))
     return scan(ca.DM.zeros(n), W[:, cols])
 
@@ -119,11 +111,11 @@ class PicardStableInverse(CasadiLiftedMap):
         for _ in range(self.m_final):
             eta_t = self._picard_step(f_eta, eta_t, preview, P)
         eta = ca.mtimes(ca.DM(self.dich.V), eta_t)
-        u = _sx(f_u).map(M)(eta, preview, P).T
+        u = as_sx(f_u).map(M)(eta, preview, P).T
         super().__init__(lifting, y_l, u, name=self.name)
         self._guarded = False
         if guard is not None:  # margins come out of the same evaluation as the value / JVP
-            margin = _sx(guard).map(M)(eta, preview, P)
+            margin = as_sx(guard).map(M)(eta, preview, P)
             v = ca.MX.sym("v", M)
             self._functions.update(guard=ca.Function("guard", [y_l], [margin]),
                                    value_g=ca.Function("value_g", [y_l], [u, margin]),
@@ -144,7 +136,7 @@ class PicardStableInverse(CasadiLiftedMap):
         eta_sym, Y, p = ca.MX.sym("e", n), ca.MX.sym("Y", preview.shape[0]), ca.MX.sym("p", P.shape[0])
         f_t = ca.Function("f_tilde", [eta_sym, Y, p],
                           [ca.mtimes(V_inv, f_eta(ca.mtimes(V, eta_sym), Y, p)) - ca.mtimes(ca.DM(d.A_tilde), eta_sym)])
-        W = _sx(f_t).map(M)(eta_t, preview, P)  # w(j), j = 0..M-1
+        W = as_sx(f_t).map(M)(eta_t, preview, P)  # w(j), j = 0..M-1
         rows = []
         if ns:
             s = _linear_scan(d.A_s, W[:ns, : M - 1], reverse=False)  # s(1..M-1)

@@ -15,6 +15,14 @@ from ilc_core.law import LawError, as_trial_vector
 from ilc_core.nonlinear.lifting import Lifting
 
 
+def as_sx(f: ca.Function) -> ca.Function:
+    """``f`` expanded to SX (faster virtual machine) when it can be, else ``f`` itself."""
+    try:
+        return f.expand()
+    except RuntimeError:
+        return f
+
+
 class LiftedMap(ABC):
     """A map between lifted vectors of length M = lifting.size.
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ilc_core.nonlinear.lifted import CasadiLiftedMap
+from ilc_core.nonlinear.lifted import CasadiLiftedMap, as_sx
 from ilc_core.nonlinear.lifting import Lifting, RelativeDegreeError
 
 
@@ -25,14 +25,6 @@ def _step_with_output(step: ca.Function, output: ca.Function) -> ca.Function:
     p = ca.MX.sym("p", step.size1_in(2))
     xn = step(x, u, p)
     return ca.Function("step_y", [x, u, p], [xn, output(xn)])
-
-
-def _sx(f: ca.Function) -> ca.Function:
-    """The per-step function as SX (fast virtual machine) when it can be expanded."""
-    try:
-        return f.expand()
-    except RuntimeError:
-        return f
 
 
 def _check_step(step: ca.Function, output: ca.Function, x0: np.ndarray) -> None:
@@ -116,7 +108,7 @@ class CasadiLiftedModel(CasadiLiftedMap):
         lifting = Lifting(int(n_samples), mu)
         self.step, self.output, self.x0, self.params = step, output, x0, params
         u_l = ca.MX.sym("u", lifting.size)
-        sim = _sx(_step_with_output(step, output)).mapaccum("sim", n_steps)
+        sim = as_sx(_step_with_output(step, output)).mapaccum("sim", n_steps)
         u_seq = ca.vertcat(u_l, ca.MX.zeros(n_steps - lifting.size))  # u(n-mu..n-2) act after the trial
         _, y_seq = sim(ca.DM(x0), u_seq.T, ca.DM(params.T))  # y(1..n-1)
         super().__init__(lifting, u_l, y_seq[mu - 1 :].T, name=name)
@@ -131,7 +123,7 @@ class CasadiLiftedModel(CasadiLiftedMap):
         xn = step(x, u, p)
         dh = ca.Function("dh", [x], [ca.jacobian(output(x), x)])
         lin = ca.Function("lin", [x, u, p], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u), dh(xn)])
-        return _sx(lin).mapaccum("lin_sim", n_steps)
+        return as_sx(lin).mapaccum("lin_sim", n_steps)
 
     def _jacobian(self, u_l):
         """Dense lifted Jacobian by the linearised recursion (eq. 4.16-4.18), numerator layout."""

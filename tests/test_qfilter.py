@@ -138,14 +138,24 @@ def test_dwell_bound_equivalence():
     assert nbar >= max(c.dwell_bound for c in certs)
 
 
-def test_extraction_identity_q_row_of_table():
-    # extraction §4.5: kp = 0.5, kd = 5, Q = I, N = 400: rho 0.9591, ||A|| 0.999, ||A^15|| 0.982
+@pytest.mark.parametrize("le,omega_hz,rho,norm,gamma,kappa,nstar,norm15", [
+    ([5.5, -5.0], None, 0.9591, 0.999, 0.99878, 18.24, 2387, 0.982),  # kp 0.5, kd 5, Q = I
+    ([21.0, -20.0], None, 0.8437, 1.167, 1.0, 9.92e4, 2.3e11, 10.07),  # kp 1, kd 20, Q = I
+    ([5.5, -5.0], 5.0, 0.0291, 0.495, 0.4952, 1.151, 0.2, 0.0),  # Omega = 2 pi 5, M = 60 (truncated)
+])
+def test_extraction_certificate_table(le, omega_hz, rho, norm, gamma, kappa, nstar, norm15):
+    # extraction §4.5 (its own surrogate: wn 2 pi 20, zeta 0.7, ZOH, T 1 ms, N 400, M 60, eta 1)
     n = 400
     model = surrogate(n)
-    op = IterationOperator(None, [5.5, -5.0], model)  # Q = I
-    assert eigenvalue_margin(np.ones(n), 5.5, model.markov[0]) == pytest.approx(0.9591, abs=2e-4)
-    assert power_norm(op, 1) == pytest.approx(0.999, abs=2e-3)
-    assert power_norm(op, 15) == pytest.approx(0.982, abs=3e-3)
+    q = None if omega_hz is None else TimeVaryingQ(TWO_PI * omega_hz, T, 60, n_samples=n)
+    op = IterationOperator(q, le, model)
+    a = op.matrix()
+    assert spectral_radius(a) == pytest.approx(rho, abs=2e-4)
+    assert power_norm(op, 1) == pytest.approx(norm, abs=2e-3)
+    cert = lyapunov_certificate(a)
+    assert cert.gamma == pytest.approx(gamma, abs=6e-5) and cert.kappa == pytest.approx(kappa, rel=0.01)
+    assert cert.dwell_bound == pytest.approx(nstar, rel=0.05, abs=0.01)
+    assert power_norm(op, 15) == pytest.approx(norm15, rel=0.01, abs=1e-3)
 
 
 def test_power_norm_lanczos_matches_dense():

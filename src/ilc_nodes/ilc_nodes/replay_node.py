@@ -1,6 +1,7 @@
 """Replay node: republishes a trial log's raw CDR messages on their recorded topics.
 
-Parameters: bag (directory or .mcap), rate (speed factor of the recorded timing; 0 = as fast as
+Parameters: bag (directory or .mcap), wait_for_subscribers (start once every Trial topic has that
+many subscribers, at most 30 s; default 0), rate (speed factor of the recorded timing; 0 = as fast as
 possible), step (publish one trial at a time: the next one on Enter or on a ~/step
 std_srvs/Trigger call), prefix (namespace prepended to every topic, '' = the recorded ones).
 The node exits when the log is exhausted.
@@ -13,6 +14,7 @@ import threading
 import time
 
 import rclpy
+import rclpy.duration
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
@@ -32,6 +34,7 @@ class ReplayNode(Node):
         self.rate = float(p("rate", 1.0).value)
         self.step = bool(p("step", False).value)
         prefix = p("prefix", "").value.rstrip("/")
+        self.wait_subscribers = int(p("wait_for_subscribers", 0).value)
         if not self.path:
             raise ValueError("parameter bag is required")
         if self.rate < 0:
@@ -60,7 +63,12 @@ class ReplayNode(Node):
     def play(self):
         if self.step and sys.stdin and sys.stdin.isatty():
             threading.Thread(target=self._stdin, daemon=True).start()
-        time.sleep(1.0)  # let subscribers match
+        deadline = time.monotonic() + 30.0
+        trial_pubs = [self.pubs[t] for t, (mt, _) in self.log.topics.items() if mt == "ilc_msgs/msg/Trial"]
+        while self.wait_subscribers and time.monotonic() < deadline and rclpy.ok() and \
+                not all(p.get_subscription_count() >= self.wait_subscribers for p in trial_pubs):
+            time.sleep(0.05)
+        time.sleep(1.0)  # let other subscribers match
         t0_log = self.log.messages[0].log_time if self.log.messages else 0
         t0 = time.monotonic()
         for m in self.log.messages:
@@ -76,7 +84,9 @@ class ReplayNode(Node):
                 if delay > 0:
                     time.sleep(delay)
             self.pubs[m.topic].publish(m.data)
-        time.sleep(0.5)
+        for pub in self.pubs.values():  # reliable: let matched subscribers receive everything
+            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))
+        time.sleep(0.2)
         self.get_logger().info("replay finished")
         self.done.set()
 

@@ -34,6 +34,8 @@ def register(sub):
                    help="speed factor of the recorded timing; 0 = as fast as possible")
     r.add_argument("--step", action="store_true", help="step trial by trial (Enter, or the replay/step service)")
     r.add_argument("--prefix", default="", help="publish under this namespace prefix, e.g. /replay")
+    r.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+                   help="start once every Trial topic has N subscribers (at most 30 s)")
     r.set_defaults(func=run_replay)
     p.set_defaults(func=lambda args: p.print_help())
 
@@ -89,7 +91,8 @@ def run_replay(args):
     from ilc_nodes.graph import local_env, node_command, ros_args
 
     argv = node_command("replay") + ros_args(params={"bag": str(args.path), "rate": float(args.rate),
-                                                     "step": bool(args.step), "prefix": args.prefix})
+                                                     "step": bool(args.step), "prefix": args.prefix,
+                                                     "wait_for_subscribers": args.wait_for_subscribers})
     try:
         code = subprocess.call(argv, env=local_env())
     except KeyboardInterrupt:

@@ -92,13 +92,14 @@ def test_printhead_ililc_through_ros_equals_offline(procs, monitor, tmp_path):
 
 
 def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path):
-    from ilc_msgs.msg import Feedforward
-    from sim_plants.nodes.plant_node import FEEDFORWARD_SUB_QOS
+    from ilc_msgs.msg import Feedforward, Trial
+    from sim_plants.nodes.plant_node import FEEDFORWARD_SUB_QOS, TRIAL_QOS
 
     ns = "/lag"
     state = str(tmp_path / "learner.npz")
     sub = watch_status(monitor, ns)
     monitor.subscribe(f"{ns}/feedforward", Feedforward, FEEDFORWARD_SUB_QOS)
+    monitor.subscribe(f"{ns}/trial", Trial, TRIAL_QOS)
     learner_params = {"model": "lag", "law": "ptype", "state_file": state}
     learner = start(procs, tmp_path, "learner1", "learner", ns, learner_params)
     monitor.wait_for(lambda: sub.get_publisher_count() > 0, 30, "learner up")
@@ -118,13 +119,16 @@ def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path):
     learner2 = start(procs, tmp_path, "learner2", "learner", ns, learner_params)
     monitor.wait_for(lambda: 9 in status_trials(monitor, f"{ns}/learning_status"), 30, "status of trial 9")
     assert "resumed from" in log_text(tmp_path, "learner2") and "at trial 6" in log_text(tmp_path, "learner2")
-    after = monitor.messages(f"{ns}/feedforward")[n_before:]
-    # The restarted learner first republishes its feedforward for trial 6 (a late subscriber may
-    # only see the newer one: the topic keeps depth 1), then continues with 7..10.
-    if int(after[0].trial) == 6:
-        np.testing.assert_array_equal(np.frombuffer(after[0].input, dtype=np.float64), before[6])
-        after = after[1:]
-    assert [int(m.trial) for m in after] == [7, 8, 9, 10]
+    after = [int(m.trial) for m in monitor.messages(f"{ns}/feedforward")[n_before:]]
+    # The feedforward topic keeps depth 1: the monitor, matching the new learner late, may see
+    # only its newest messages; what it sees is a tail of 6..10 (6 = the republished one).
+    assert after and after == sorted(set(after)) and set(after) <= set(range(6, 11)) and after[-1] == 10, after
+    # The plant saw every trial with the feedforward of that trial; trial 6 ran on the one that
+    # the killed learner had published and saved.
+    trials = {int(m.trial): m for m in monitor.messages(f"{ns}/trial")}
+    assert sorted(trials) == list(range(10))
+    assert all(int(m.feedforward_trial) == k and not m.stale for k, m in trials.items() if k > 0)
+    np.testing.assert_array_equal(np.frombuffer(trials[6].input, dtype=np.float64), before[6])
     # the statuses are those of one uninterrupted run: trials 0..9 once each, equal to offline
     status = sorted(monitor.messages(f"{ns}/learning_status"), key=lambda m: m.trial)
     assert [int(s.trial) for s in status] == list(range(10))

@@ -23,5 +23,6 @@ reference:                  # SURROGATE, see above
   lead_zeros: 40            # [samples] before the move (pre-actuation of the unstable inverse)
   trail_zeros: 60           # [samples] after the move (settling)
   move_samples: 100         # [samples] per minimum-jerk segment (1.6 s)
-  amplitude: 0.5            # [m] tip displacement (noise floor RMS(omega_y)/0.5 = 1e-4, well below the 5e-4 tolerance)
+  amplitude: 0.3            # [m] tip displacement: noise floor RMS(omega_y)/0.3 = 1.7e-4 < the 5e-4 tolerance; larger
+                            # moves make the m_final = 1 inverse too inaccurate for ILILC (0.5 m diverges, m_final = 2 fixes it)
 input_limits: [-1.0, 1.0]   # [m] ILC reference adjustment u (4.56)

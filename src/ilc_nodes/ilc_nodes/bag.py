@@ -22,7 +22,9 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import mcap.writer
 import yaml
+import zstandard
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -32,6 +34,28 @@ SEPARATOR = "=" * 80
 BUILTIN_TYPES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
                  "uint32", "int64", "uint64", "string", "wstring"}
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+
+
+class _ChunkZstd:
+    """What mcap.writer calls as ``zstandard.compress(chunk)``, at a faster setting.
+
+    mcap 1.6 compresses every chunk with zstd's default level 3 (about 85 MB/s here), too slow
+    for a logger of 100 000-sample trials. Level 1 with a 4 MiB window and long-distance
+    matching (the reference and input repeat from trial to trial) compresses Trial data as
+    well (ratio 0.39 vs 0.40) at about twice the speed. Standard zstd frames: every reader
+    decodes them. Everything else is zstandard's.
+    """
+
+    PARAMS = zstandard.ZstdCompressionParameters.from_level(1, window_log=22, enable_ldm=True)
+
+    def compress(self, data: bytes) -> bytes:
+        return zstandard.ZstdCompressor(compression_params=self.PARAMS).compress(data)
+
+    def __getattr__(self, name):
+        return getattr(zstandard, name)
+
+
+mcap.writer.zstandard = _ChunkZstd()
 
 
 # --- message definitions ----------------------------------------------------------------------

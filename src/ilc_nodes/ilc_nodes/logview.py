@@ -106,6 +106,7 @@ def plot(path, output, trials: list[int] | None = None, topic: str | None = None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     data = load(path)
     topics = [topic] if topic else sorted(data["trials"])
@@ -123,8 +124,10 @@ def plot(path, output, trials: list[int] | None = None, topic: str | None = None
         rows = [(int(m.trial), trial_metrics(*signals(m)[::2])) for m in data["trials"][t]]
         ax.semilogy([k for k, _ in rows], [max(m["nrmse"], 1e-300) for _, m in rows], "o-", label=f"{t} NRMSE")
     ax.set_xlabel("trial")
-    ax.set_ylabel("NRMSE = RMS(r - y) / RMS(r)")
-    ax.set_title(f"error norm vs trial ({main[0].plant})")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_ylabel("NRMSE = RMS(r - y) / max|r|")  # ilc_core.metrics
+    plants = sorted({data["trials"][t][0].plant for t in topics})
+    ax.set_title(f"error norm vs trial ({', '.join(plants)})")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     by_trial = {int(m.trial): m for m in main}

@@ -19,6 +19,7 @@ PLANTS: dict[str, str] = {
     "murd-x": "sim_plants.murd.setup:MurdXSetup",
     "murd-y": "sim_plants.murd.setup:MurdYSetup",
     "murd-z": "sim_plants.murd.setup:MurdZSetup",
+    "inkjet": "sim_plants.inkjet.setup:InkjetSetup",
 }
 
 

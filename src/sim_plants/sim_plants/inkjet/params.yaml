@@ -37,15 +37,17 @@ design:
   pulse_length: 800           # [samples] default length of rational pulses (200 us)
   fir_length: 48              # [samples] default FIR pulse length (12 us)
   grid_points: 101            # masked grid per axis for the worst case
-# Inkjet plant setup (sim_plants registry): one trial = one actuation pulse
+# Inkjet plant setup (sim_plants registry "inkjet"): one trial = one actuation pulse, from rest
 setup:
   n_samples: 400              # [samples] trial length (100 us)
-  design_method: robust-pdlf  # pulse the trial starts from
-  truth_vertex: 0             # index of the vertex the default truth channel lies at
+  truth_vertex: 0             # truth channel at Delta = truth_model_error * Delta_(v+1) (0: printed Delta_1)
   truth_model_error: 1.0      # default blend from nominal (0) to that vertex (1)
-  measurement_noise: 1.0e-3   # [m/s] std of the velocity measurement
-  input_limits: [-250.0, 250.0]  # [V]
-  ptype_gain: 50.0            # [V/(m/s)] P-type gain
+  measurement_noise: 1.0e-3   # [m/s] std of the meniscus-velocity measurement (surrogate)
+  input_limits: [-400.0, 400.0]  # [V] (surrogate; the paper has no voltage bounds)
+  laws:                       # defaults of --option
+    weight_error: 1.0         # norm-optimal q_e [1/(m/s)^2]
+    weight_input: 0.0         # norm-optimal r [1/V^2]
+    weight_change: 1.0e-3     # norm-optimal s [1/V^2]
 # DoD-frequency simulation
 dod:
   drops: 12                   # pulses per train

@@ -114,3 +114,43 @@ def test_pulse_service_matches_offline_design_and_does_not_block(procs, monitor,
     assert list(resp.vertex_costs) == pytest.approx(ref["vertex_costs"], rel=1e-6)
     assert all(math.isfinite(c) for c in resp.vertex_costs) and resp.no_pulse_cost > resp.gamma_upper
     assert server.poll() is None
+
+
+def test_inkjet_channel_starts_from_designed_pulse_and_learns_as_offline(ros_env, tmp_path):
+    """The inkjet channel node takes trial 0's input from the live design_pulse service (fir,
+    voltage limit = its 400 V input limit), the norm-optimal learner learns from it; every
+    trial equals the same loop run offline on that pulse."""
+    import numpy as np
+
+    from ilc_core.metrics import trial_metrics
+    from ilc_core.pulse.request import PulseRequest, design_pulse
+    from sim_plants.registry import get_setup
+
+    out, log = demo(ros_env, tmp_path, "inkjet", "norm-optimal", 3, "--pulse-method", "fir")
+    assert out["error"] == ""
+    plant_log = (log / "processes" / "plant_inkjet.log").read_text()
+    assert "start-up pulse from /design_pulse (fir)" in plant_log
+
+    pulse = design_pulse(PulseRequest(method="fir", plant_preset="khalate2012", voltage_limit=400.0))
+    assert pulse["success"], pulse["message"]
+    setup = get_setup("inkjet")
+    r = setup.reference()
+    truth, law = setup.truth(r, seed=0), setup.make_law("norm-optimal", r)
+    u = np.concatenate([pulse["waveform"], np.zeros(r.size - len(pulse["waveform"]))])
+    offline = []
+    for k in range(3):
+        res = truth.run_trial(u)
+        offline.append({"trial": k, **trial_metrics(r, res.output)})
+        u = law.update(res.input, res.output)
+
+    data = logview.load(log / "bag")
+    [trials] = data["trials"].values()
+    np.testing.assert_array_equal(np.frombuffer(trials[0].input), np.clip(
+        np.concatenate([pulse["waveform"], np.zeros(r.size - len(pulse["waveform"]))]), -400, 400))
+    assert trials[0].feedforward_trial == -1 and not trials[0].stale
+    assert [m.feedforward_trial for m in trials[1:]] == [1, 2]
+    for rows in (out["trials"], logged_rows(log, "/inkjet")):
+        assert [x["trial"] for x in rows] == [0, 1, 2]
+        for got, ref in zip(rows, offline):
+            for key in ("nrmse", "rms", "max_abs"):
+                assert got[key] == pytest.approx(ref[key], rel=1e-9, abs=0), (got["trial"], key)

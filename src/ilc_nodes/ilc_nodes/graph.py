@@ -96,7 +96,7 @@ class Graph:
         out = subprocess.DEVNULL
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
-            out = open(self.log_dir / f"{label.replace('/', '_')}.log", "w")
+            out = open(self.log_dir / f"{label.replace('/', '_').replace(' ', '_')}.log", "w")
         p = subprocess.Popen(node_command(node) + args, env=self.env, stdout=out, stderr=subprocess.STDOUT,
                              start_new_session=True)
         if out is not subprocess.DEVNULL:

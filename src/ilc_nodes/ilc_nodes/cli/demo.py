@@ -49,6 +49,9 @@ def register(sub):
     p.add_argument("--timeout", type=float, default=0.0,
                    help="give up after this many seconds (default 60 + 5 s per trial)")
     p.add_argument("--no-pulse-server", action="store_true", help="do not start the pulse server")
+    p.add_argument("--pulse-method", default="fir",
+                   help="inkjet: trial 0 runs this design_pulse method's pulse, the learner learns from it "
+                        "(default fir; '' = start from the law's initial input)")
     p.add_argument("--json", action="store_true", help="print one JSON object at the end instead of lines")
     p.set_defaults(func=run)
 
@@ -105,7 +108,8 @@ def run(args):
         subs = [node.create_subscription(LearningStatus, f"{e['ns']}/learning_status",
                                          lambda m, lab=e["label"]: on_status(m, lab), STATUS_QOS) for e in entries]
         graph.start("trial_logger", "trial_logger", ros_args(params={"output": str(log_dir / "bag")}))
-        if not args.no_pulse_server and importlib.util.find_spec("ilc_core.pulse.request") is not None:
+        pulse_server = not args.no_pulse_server and importlib.util.find_spec("ilc_core.pulse.request") is not None
+        if pulse_server:
             graph.start("pulse_server", "pulse_server", ros_args())
         for e in entries:
             graph.start(f"learner {e['label']}", "learner", ros_args(e["ns"], {
@@ -116,13 +120,15 @@ def run(args):
         # Plants start once every learner is up (its law built, its status publisher matched).
         while not all(s.get_publisher_count() for s in subs) and not graph.dead() and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
+        pulse = {"pulse_method": args.pulse_method} if plant == "inkjet" and pulse_server and args.pulse_method else {}
         for e in entries:
             graph.start(f"plant {e['label']}", e["exe"], ros_args(e["ns"], {
-                **e["params"], "seed": args.seed, "n_trials": args.trials, "wait_for_subscribers": 2,
+                **e["params"], **pulse, "seed": args.seed, "n_trials": args.trials, "wait_for_subscribers": 2,
                 "feedforward_timeout": 10.0}))
         if not args.json:
-            print(f"demo: plant {plant}, law {law}, {args.trials} trials, ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, "
-                  f"log {log_dir}", flush=True)
+            start = f", trial 0 on the {args.pulse_method} pulse from design_pulse" if pulse else ""
+            print(f"demo: plant {plant}, law {law}, {args.trials} trials{start}, ROS_DOMAIN_ID "
+                  f"{env['ROS_DOMAIN_ID']}, log {log_dir}", flush=True)
         while len(done) < len(entries) or min(done.values()) < args.trials - 1:
             rclpy.spin_once(node, timeout_sec=0.1)
             if graph.dead():

@@ -10,8 +10,14 @@ Parameters: plant, seed, model_error (NaN = the plant's documented value), refer
 n_trials (0 = until stopped), feedforward_timeout [s], trial_period [s] (0 = as fast as
 feedforward arrives), wait_for_subscribers (start trial 0 once `trial` has that many
 subscribers), input_min / input_max (NaN = the plant's limits); the murd main adds axis
-(x|y|z -> plant murd-<axis>); inkjet_channel adds pulse_method / pulse_service / pulse_timeout
-(the start-up waveform from the design_pulse service).
+(x|y|z -> plant murd-<axis>); inkjet_channel adds pulse_method ('' = none), pulse_preset,
+pulse_length (0 = the method's default), pulse_service, pulse_timeout [s].
+
+Start-up pulse (inkjet_channel, pulse_method set): at start-up the node asks the design_pulse
+service for a pulse of that method for its channel (voltage_limit = its input limit), zero-pads
+it to the trial length and runs trial 0 on it at once (feedforward_trial -1, not stale); a
+learner's Feedforward for trial 0 (its initial input) is not applied, so the learner learns
+from the designed pulse. Without a learner every later trial reuses it (stale).
 """
 
 from __future__ import annotations
@@ -65,7 +71,9 @@ class PlantNode(Node):
         input_max = float(p("input_max", math.nan).value)
         self.pulse_method = p("pulse_method", "").value if default_plant == "inkjet" else ""
         if default_plant == "inkjet":
-            self.pulse_service = p("pulse_service", "design_pulse").value
+            self.pulse_preset = p("pulse_preset", "khalate2012").value
+            self.pulse_length = int(p("pulse_length", 0).value)
+            self.pulse_service = p("pulse_service", "/design_pulse").value
             self.pulse_timeout = float(p("pulse_timeout", 120.0).value)
 
         self.setup = get_setup(plant)
@@ -86,6 +94,7 @@ class PlantNode(Node):
         self._running = True
         self.trials_done = 0
         self.rejected = 0
+        self.startup_pulse: np.ndarray | None = None  # trial 0's input when pulse_method is set
 
         self.pub = self.create_publisher(Trial, "trial", TRIAL_QOS)
         self.create_subscription(Feedforward, "feedforward", self._on_feedforward, FEEDFORWARD_SUB_QOS)
@@ -104,18 +113,23 @@ class PlantNode(Node):
         if not client.wait_for_service(timeout_sec=self.pulse_timeout):
             raise RuntimeError(f"service {self.pulse_service!r} not available within {self.pulse_timeout:g} s")
         req = DesignPulse.Request()
-        req.method = self.pulse_method
-        req.pulse_length = self.n
+        req.method, req.plant_preset, req.pulse_length = self.pulse_method, self.pulse_preset, self.pulse_length
+        limit = min(abs(x) for x in self.truth.input_limits)
+        req.voltage_limit = limit if math.isfinite(limit) else 0.0
         future = client.call_async(req)
         rclpy.spin_until_future_complete(self, future, timeout_sec=self.pulse_timeout)
         resp = future.result()
         if resp is None or not resp.success:
             raise RuntimeError(f"design_pulse failed: {getattr(resp, 'message', 'no response')}")
-        u = from_field(resp.waveform)
-        problem = feedforward_problem(self.plant, self.n, self.plant, u, 0.0, self.sample_time)
+        pulse = from_field(resp.waveform)
+        if pulse.size > self.n:
+            raise RuntimeError(f"pulse from design_pulse has {pulse.size} samples, the trial only {self.n}")
+        u = np.concatenate([pulse, np.zeros(self.n - pulse.size)])  # the pulse, then rest
+        problem = feedforward_problem(self.plant, self.n, self.plant, u, resp.sample_time, self.sample_time)
         if problem:
             raise RuntimeError(f"pulse from design_pulse unusable: {problem}")
         self._latest = (-1, u)
+        self.startup_pulse = u
         self.get_logger().info(f"start-up pulse from {self.pulse_service} ({self.pulse_method}): "
                                f"{u.size} samples, max |u| {np.max(np.abs(u)):.4g} V")
 
@@ -127,8 +141,11 @@ class PlantNode(Node):
             self.rejected += 1
             self.get_logger().error(f"rejected feedforward for trial {msg.trial}: {problem}")
             return
+        k = int(msg.trial)
+        if k == 0 and self.startup_pulse is not None:
+            self.get_logger().info("feedforward for trial 0 not applied: trial 0 runs the start-up pulse")
+            return
         with self._cond:
-            k = int(msg.trial)
             self._ffs[k] = u
             for old in [j for j in self._ffs if j < k - 20]:
                 del self._ffs[old]
@@ -143,6 +160,8 @@ class PlantNode(Node):
             self._cond.notify_all()
 
     def _feedforward_for(self, k: int):
+        if k == 0 and self.startup_pulse is not None:
+            return self.startup_pulse, -1, False
         with self._cond:
             self._cond.wait_for(lambda: k in self._ffs or not self._running, timeout=self.timeout)
             if k in self._ffs:

@@ -231,7 +231,6 @@ def design_pulse(request: PulseRequest, cache: bool = True) -> dict:
     verify on the grid all give success=False with the reason; this function does not raise for them.
     """
     from ilc_core.pulse import cache as pulse_cache
-    from ilc_core.pulse.design import DesignError, run_design
 
     t0 = time.perf_counter()
     try:
@@ -243,6 +242,8 @@ def design_pulse(request: PulseRequest, cache: bool = True) -> dict:
         hit = pulse_cache.load(key)
         if hit is not None:
             return {k: hit[k] for k in RESPONSE_FIELDS}
+    from ilc_core.pulse.design import DesignError, run_design  # cvxpy: imported only when solving
+
     try:
         result = run_design(resolved)
     except DesignError as exc:

@@ -2,7 +2,7 @@
 
 ``run(args)`` is called by ilc_nodes.cli.pulse (which declares the options). It reads the same
 attributes as `pulse design` (method, preset/plant_preset, reference FILE, reference_order,
-pulse_length, voltage_limit, sample_time, numerator/denominator), plus ``timeout`` [s],
+pulse_length, voltage_limit, vertices FILE, sample_time, numerator/denominator), plus ``timeout`` [s],
 ``service`` (default /design_pulse) and ``json``. Output: the same JSON object as `pulse design`.
 """
 
@@ -33,6 +33,19 @@ def build_request(args):
     req.reference_order = int(_get(args, "reference_order", default=0))
     req.pulse_length = int(_get(args, "pulse_length", default=0))
     req.voltage_limit = float(_get(args, "voltage_limit", default=0.0))
+    vertices = _get(args, "vertices", default=None)
+    if vertices:
+        from ilc_nodes.cli.pulse import read_vertices
+        from sim_plants.inkjet.channel import transfer_function, vertex_models
+
+        vnum, vden = vertex_models(read_vertices(vertices))
+        num, den = transfer_function()
+        if not req.numerator:  # the vertex rows have the preset's widths
+            req.numerator, req.denominator = num.tolist(), den.tolist()
+            req.plant_preset = ""
+            req.sample_time = req.sample_time or 0.25e-6
+        req.vertex_count = vnum.shape[0]
+        req.vertex_numerators, req.vertex_denominators = vnum.ravel().tolist(), vden.ravel().tolist()
     ref = _get(args, "reference", default=None)
     if ref:
         from sim_plants.plant import load_reference

@@ -76,3 +76,30 @@ def sweep(pulse, numerator, denominator, frequencies, eject: int, drops: int | N
 def default_frequencies() -> np.ndarray:
     start, stop, count = PARAMS["dod"]["sweep"]
     return np.linspace(float(start), float(stop), int(count))
+
+
+def eject_sample(reference) -> int:
+    """k_e: the sample of the peak of y_ref (the designed ejection instant)."""
+    return int(np.argmax(np.asarray(reference, dtype=float)))
+
+
+def compare(pulses: dict, deltas, frequencies, eject: int, drops: int | None = None) -> dict:
+    """Sweep every pulse over every channel model H(q, Delta) (rows of ``deltas``); a JSON-able summary.
+
+    Per pulse: the isolated-drop velocity and, per model, the spread (max - min) of the ejection velocities
+    over the sweep and all drops, relative to that model's isolated-drop velocity; ``worst_relative_spread``
+    is the largest over the models (the robustness figure the paper's cost stands for).
+    """
+    from sim_plants.inkjet.channel import transfer_function
+
+    out = {}
+    for name, pulse in pulses.items():
+        models = []
+        for delta in np.atleast_2d(np.asarray(deltas, dtype=float)):
+            num, den = transfer_function(delta)
+            s = sweep(pulse, num, den, frequencies, eject, drops)
+            models.append({"delta": delta.tolist(), "single_velocity": s.single, "spread": s.spread,
+                           "relative_spread": s.relative_spread, "velocities": s.velocities.tolist()})
+        out[name] = {"max_abs_u": float(np.max(np.abs(pulse))), "models": models,
+                     "worst_relative_spread": max(m["relative_spread"] for m in models)}
+    return out

@@ -141,6 +141,22 @@ def test_cli_json_for_murd():
     assert {"contour_error", "x_rms", "y_max_abs", "z_rms", "nrmse"} <= set(data["trials"][0])
 
 
+@pytest.mark.parametrize("plant,law", [("murd-x", "adaptive-q"), ("murd-y", "adaptive-q-noncausal"),
+                                       ("murd-z", "norm-optimal")])
+def test_cli_json_for_single_axes(plant, law):
+    """16 trials cross the first Q switch (dwell 15); pseudo-WVD keeps the switch cheap."""
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    cmd = [str(ROOT / "ilc"), "experiment", plant, "--law", law, "--trials", "16", "--json"]
+    if law.startswith("adaptive"):
+        cmd += ["--option", "pseudo_half_width=100"]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env, timeout=120)
+    data = json.loads(out.stdout)
+    assert data["plant"] == plant and data["law"] == law and len(data["trials"]) == 16
+    assert len(data["update_seconds"]) == 16
+    rms = [row["rms"] for row in data["trials"]]
+    assert rms[-1] < 0.7 * rms[0]
+
+
 def test_bad_options_and_inputs():
     setup = get_setup("murd-x")
     r = setup.default_reference()

@@ -17,6 +17,7 @@ from ilc_core.inversion import InversionError
 from ilc_core.law import LawError
 from sim_plants.cart_pendulum import model as cp
 from sim_plants.cart_pendulum.setup import NOMINAL, TS, CartPendulumSetup, G
+from sim_plants.experiment import ExperimentError, run_experiment
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SETUP = CartPendulumSetup()
@@ -71,6 +72,14 @@ def test_newton_ilc_blows_up():
         blown = True  # non-finite: refused, never published
     assert law.last_condition >= 1e12  # Sec. 4.4.4: cond 1E17
     assert blown
+
+
+def test_experiment_names_the_trial_and_law_when_newton_topples_the_truth():
+    """The Newton feedforward of trial 0 makes the truth pendulum fall in trial 1; the offline
+    experiment stops with the cause, the law and the NRMSE of the completed trial."""
+    cause = r"trial 1 of cart-pendulum \(newton\).*valid range.*completed trials: 0\.1"
+    with pytest.raises(ExperimentError, match=cause):
+        run_experiment("cart-pendulum", "newton", 3, seed=0)
 
 
 def test_inverse_of_the_reference_on_the_control_model_is_close():

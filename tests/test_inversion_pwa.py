@@ -130,6 +130,8 @@ def test_assumption_failures_are_named(printhead):
     r, model, _, _ = printhead
     with pytest.raises(PWAInverseError, match="A5.9"):
         PWAStableInverse(_unstable_switching_model(perturb_location_2=True), switching="unstable")
+    with pytest.raises(PWAInverseError, match="A5.10b"):  # the printhead switches on stable modes only
+        PWAStableInverse(model, switching="unstable")
     bad = PWAModel(model.A, model.B, np.eye(7)[6], model.F, model.P, model.beta, model.signatures)  # C B = 0
     with pytest.raises(PWAInverseError, match="relative degree"):
         PWAStableInverse(bad)

@@ -14,17 +14,40 @@ from sim_plants.plant import Plant
 from sim_plants.registry import get_setup
 
 
+class ExperimentError(ValueError):
+    """A trial or an update failed mid-experiment; the message says which and what came before."""
+
+
+def _stopped(exc: Exception, where: str, learner: Law, rows: list) -> ExperimentError:
+    done = ", ".join(f"{r['nrmse']:.3g}" for r in rows) or "none"
+    return ExperimentError(f"{where} ({learner.name}): {exc} [NRMSE of the completed trials: {done}]")
+
+
 def run_trials(truth: Plant, learner: Law, reference, trials: int) -> dict:
-    """Run ``trials`` trials of ``truth`` under ``learner``: per-trial metrics, update times."""
+    """Run ``trials`` trials of ``truth`` under ``learner``: per-trial metrics, update times.
+
+    Raises
+    ------
+    ExperimentError
+        If a trial (e.g. the truth leaving its valid range under a blown-up feedforward) or an
+        update (a law refusing its input) fails; the message names the trial, the law and
+        the NRMSE of the trials completed so far.
+    """
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
     u = learner.initial_input()
     rows, update_seconds = [], []
     for j in range(trials):
-        result = truth.run_trial(u)
+        try:
+            result = truth.run_trial(u)
+        except ValueError as exc:
+            raise _stopped(exc, f"trial {j} of {truth.name}", learner, rows) from exc
         rows.append({"trial": j, **trial_metrics(reference, result.output)})
         t0 = time.perf_counter()
-        u = learner.update(result.input, result.output)
+        try:
+            u = learner.update(result.input, result.output)
+        except ValueError as exc:
+            raise _stopped(exc, f"update after trial {j}", learner, rows) from exc
         update_seconds.append(time.perf_counter() - t0)
     return {"law": learner.name, "trials": rows, "update_seconds": update_seconds}
 

@@ -102,6 +102,8 @@ def test_singular_angle_guard_and_nan_are_refused():
     with pytest.raises(LawError, match="non-finite"):
         law.update(u, y)
     assert law.trial == 0
+    with pytest.raises(LawError, match=r"unknown cart-pendulum option.*mfinal.*known: \['gamma', 'm_final'\]"):
+        SETUP.make_law("ililc", REF, {"mfinal": 2})
 
 
 def _run(law, truth, trials):

@@ -9,6 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from ilc_core.law import LawError
 from sim_plants.experiment import run_trials
 from sim_plants.lti_nmp.setup import A, B, C, LtiNmpSetup
 
@@ -54,3 +55,8 @@ def test_cli_experiment_json():
     result = json.loads(out.stdout)
     nr = [t["nrmse"] for t in result["trials"]]
     assert result["plant"] == "lti-nmp" and nr[3] > nr[0]
+
+
+def test_unknown_option_is_refused_by_name():
+    with pytest.raises(LawError, match=r"unknown lti-nmp option.*'gamma_0'"):
+        SETUP.make_law("prior-art", REF, {"gamma_0": -1.0})

@@ -8,6 +8,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from ilc_core.law import LawError
 from sim_plants.msd import model as msd
 from sim_plants.msd.setup import NOMINAL, PARAMS, TS, MsdSetup
 
@@ -83,3 +84,8 @@ def test_cli_experiment_json():
                           "--model-error", "0", "--json"], capture_output=True, text=True, timeout=120, check=True)
     result = json.loads(out.stdout)
     assert result["plant"] == "msd" and len(result["trials"]) == 3 and len(result["update_seconds"]) == 3
+
+
+def test_unknown_option_is_refused_by_name():
+    with pytest.raises(LawError, match=r"unknown msd option.*'gama'"):
+        SETUP.make_law("gradient", REF, {"gama": 0.01})

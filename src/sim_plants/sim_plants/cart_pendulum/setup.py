@@ -10,7 +10,7 @@ import numpy as np
 import yaml
 
 from ilc_core.inversion import PicardStableInverse
-from ilc_core.law import Law
+from ilc_core.law import Law, LawError
 from ilc_core.laws.gradient import GradientLaw
 from ilc_core.laws.ililc import IlilcLaw
 from ilc_core.laws.newton import NewtonLaw
@@ -22,6 +22,7 @@ from sim_plants.msd.perturb import relative_error
 from sim_plants.plant import Plant, PlantSetup
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
+OPTIONS = {"m_final", "gamma"}  # --option KEY=VALUE accepted by make_law
 TS, G = float(PARAMS["sample_time"]), float(PARAMS["gravity"])
 NOMINAL = cp.CartPendulumParams.from_dict(PARAMS["control_model"])
 
@@ -91,6 +92,9 @@ class CartPendulumSetup(PlantSetup):
     def make_law(self, law, reference, options=None) -> Law:
         self.check_law(law)
         options = options or {}
+        unknown = set(options) - OPTIONS
+        if unknown:
+            raise LawError(f"unknown cart-pendulum option(s) {sorted(unknown)}; known: {sorted(OPTIONS)}")
         if law == "feedback":
             return NoLearningLaw(reference)
         if law in ("ililc", "stable-inversion"):

@@ -55,4 +55,5 @@ def parameter_dependent(vertices: list) -> FilterSolution:
     status, solver, seconds = solve(problem, "Theorem 2")
     Z = np.block([[Z11.value, Z12.value], [Z21.value, Z22.value]])
     A_F, B_F, C_F, D_F, cond = recover(Z, L11.value, L13.value, L31.value, float(L33.value.item()))
-    return FilterSolution(A_F, B_F, C_F, D_F, float(W.value.item()), status, seconds, solver, cond)
+    raw = {"Z": Z, "L11": L11.value, "L13": L13.value, "L31": L31.value, "L33": float(L33.value.item())}
+    return FilterSolution(A_F, B_F, C_F, D_F, float(W.value.item()), status, seconds, solver, cond, raw)

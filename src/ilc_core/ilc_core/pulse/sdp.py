@@ -7,7 +7,7 @@ verified a posteriori by Lyapunov costs (design.py), so an inaccurate solve cann
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cvxpy as cp
 import numpy as np
@@ -35,6 +35,7 @@ class FilterSolution:
     seconds: float
     solver: str
     condition: float      # condition number of the matrix inverted in the recovery
+    raw: dict = field(default_factory=dict)  # solver variables the filter was recovered from
 
 
 class SolveError(RuntimeError):

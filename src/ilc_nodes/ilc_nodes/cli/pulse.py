@@ -196,9 +196,9 @@ def run_sweep(args) -> None:
 def _sweep_table(obj: dict) -> str:
     f = obj["frequencies"]
     lines = [f"DoD sweep {f[0]:g}..{f[-1]:g} Hz ({len(f)} frequencies, {obj['drops']} drops, ejection at sample "
-             f"{obj['eject_sample']}); relative spread of ejection velocity per model (nominal, vertices):"]
+             f"{obj['eject_sample']}); spread of the ejection velocity [m/s] per model (nominal, vertices):"]
     for name, p in obj["pulses"].items():
-        spreads = ", ".join(f"{m['relative_spread']:.4f}" for m in p["models"])
-        lines.append(f"  {name:14s} worst {p['worst_relative_spread']:.4f}  [{spreads}]  "
-                     f"max |u| {p['max_abs_u']:.4g} V")
+        spreads = ", ".join(f"{m['spread']:.4f}" for m in p["models"])
+        lines.append(f"  {name:12s} worst {p['worst_spread']:.4f} (relative {p['worst_relative_spread']:.4f})  "
+                     f"[{spreads}]  max |u| {p['max_abs_u']:.4g} V")
     return "\n".join(lines)

@@ -86,9 +86,10 @@ def eject_sample(reference) -> int:
 def compare(pulses: dict, deltas, frequencies, eject: int, drops: int | None = None) -> dict:
     """Sweep every pulse over every channel model H(q, Delta) (rows of ``deltas``); a JSON-able summary.
 
-    Per pulse: the isolated-drop velocity and, per model, the spread (max - min) of the ejection velocities
-    over the sweep and all drops, relative to that model's isolated-drop velocity; ``worst_relative_spread``
-    is the largest over the models (the robustness figure the paper's cost stands for).
+    Per pulse and model: the isolated-drop velocity, the spread (max - min) of the ejection velocities over
+    the sweep and all drops [m/s], and that spread relative to the model's isolated-drop velocity.
+    ``worst_spread`` / ``worst_relative_spread`` are the largest over the models. The absolute spread is the
+    figure for pulses that track the same y_ref; the relative one is invariant to scaling the pulse.
     """
     from sim_plants.inkjet.channel import transfer_function
 
@@ -101,5 +102,6 @@ def compare(pulses: dict, deltas, frequencies, eject: int, drops: int | None = N
             models.append({"delta": delta.tolist(), "single_velocity": s.single, "spread": s.spread,
                            "relative_spread": s.relative_spread, "velocities": s.velocities.tolist()})
         out[name] = {"max_abs_u": float(np.max(np.abs(pulse))), "models": models,
+                     "worst_spread": max(m["spread"] for m in models),
                      "worst_relative_spread": max(m["relative_spread"] for m in models)}
     return out

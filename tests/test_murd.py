@@ -88,6 +88,9 @@ def test_causal_adaptive_q_table1_shape(causal):
     assert np.all(x <= x[0]) and np.all(y <= y[0]) and x[-20:].max() < 1.3 * x[-1]  # no divergence
     for axis in AXES:
         assert causal["switches"][axis] == list(range(14, 150, 15))  # dwell 15
+        cert = causal["certificates"][axis]  # eq. (10) on every candidate Q: accepted, margin < 1
+        assert all(cert["accepted"]) and len(cert["value"]) == 10 and max(cert["value"]) < 1
+        assert "Q switch 10 accepted" in cert["message"]
 
 
 def test_fig4_narrative(causal):

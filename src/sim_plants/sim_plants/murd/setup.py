@@ -178,7 +178,16 @@ class MurdSetup(PlantSetup):
         return {"law": law, "trials": rows, "update_seconds": update_seconds,
                 "table1_um": {"initial": table1_um(rows[0]), "final": table1_um(rows[-1])},
                 "switches": {a: learner.get_state().get("switch_trials", np.zeros(0)).tolist()
-                             for a, learner in zip(AXES, learners)}}
+                             for a, learner in zip(AXES, learners)},
+                "certificates": {a: certificate_history(learner) for a, learner in zip(AXES, learners)}}
+
+
+def certificate_history(learner: Law) -> dict:
+    """Per adaptation attempt: accepted?, the certificate's value (NaN for "none"), and the law's last message."""
+    state = learner.get_state()
+    return {"accepted": np.asarray(state.get("switch_accepted", []), dtype=bool).tolist(),
+            "value": [None if not math.isfinite(v) else v for v in state.get("switch_certificate", [])],
+            "message": str(state.get("message", ""))}
 
 
 def trial_row(trial: int, path: np.ndarray, actual: np.ndarray, contour: ContourMetric) -> dict:

@@ -30,12 +30,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ilc_core.law import LawError, as_trial_vector
+from ilc_core.inversion.decouple import InversionError, dichotomy
+from ilc_core.law import as_trial_vector
 from ilc_core.nonlinear.lifted import LiftedMap
 from ilc_core.nonlinear.lifting import Lifting
 
 
-class PWAInverseError(LawError):
+class PWAInverseError(InversionError):
     """The PWA model or its inverse violates an assumption of Ch. 5 (the message names it)."""
 
 
@@ -340,20 +341,14 @@ def _columns(size: int, directions, block: int = 128) -> np.ndarray:
 def decoupling_transform(Abar: np.ndarray, margin: float = 1e-9):
     """T with T^{-1} Abar T = diag(A_s, A_u), |eig(A_s)| < 1 < |eig(A_u)| (eq. 5.53, A18).
 
-    Ordered real Schur form puts the stable eigenvalues first, a Sylvester solve removes the
-    coupling block. Returns (T, n_s). Raises PWAInverseError for an eigenvalue on the unit circle.
+    T is the V of :func:`ilc_core.inversion.decouple.dichotomy` (ordered real Schur +
+    Sylvester). Returns (T, n_s). Raises PWAInverseError for an eigenvalue on the unit circle.
     """
-    eig = np.linalg.eigvals(Abar)
-    on_circle = np.abs(np.abs(eig) - 1.0) <= margin
-    if np.any(on_circle):
-        raise PWAInverseError(f"inverse has eigenvalue(s) {eig[on_circle]} on the unit circle: no stable inverse "
-                              "(A5.9 needs a hyperbolic split)")
-    S, Z, n_s = sla.schur(Abar, output="real", sort="iuc")
-    n = Abar.shape[0]
-    X = sla.solve_sylvester(S[:n_s, :n_s], -S[n_s:, n_s:], -S[:n_s, n_s:]) if 0 < n_s < n else np.zeros((n_s, n - n_s))
-    W = np.eye(n)
-    W[:n_s, n_s:] = X
-    return Z @ W, int(n_s)
+    try:
+        d = dichotomy(Abar, margin)
+    except InversionError as exc:
+        raise PWAInverseError(str(exc)) from exc
+    return d.V, d.n_stable
 
 
 # --- the inverse --------------------------------------------------------------------------------

@@ -212,3 +212,40 @@ def test_jacobian_matches_closed_form_of_the_extraction():
                 col[s:] = -pow_u[j - k + 1] @ Bu
             J[k, j] = inv.Ct[q[k]] @ col + (inv.explicit.Dbar[q[k]] if j == k else 0.0)
     assert np.linalg.norm(inv.jacobian(y) - J) <= 1e-9 * np.linalg.norm(J)
+
+
+def test_printhead_model_equals_its_casadi_closed_form(printhead):
+    """Thm 3.1 / eq. 5.2-5.5: the printhead control model written as one CasADi function with
+    selectors (ilc_core.hybrid, H(0) = 1) steps exactly like PWAModel, on both locations and on
+    the switching boundary itself."""
+    import casadi as ca
+
+    from ilc_core.hybrid import logical_state, pwa_matrix
+
+    _, model, _, _ = printhead
+    n, nq = model.n_states, model.n_locations
+    x, u, f = ca.SX.sym("x", n), ca.SX.sym("u"), ca.SX.sym("f", nq * n)
+    delta = logical_state(model.P, model.beta, x)
+    sigs = [list(map(list, s)) for s in model.signatures]
+    M = pwa_matrix([ca.horzcat(ca.DM(model.A[q]), ca.DM(model.B[q]), f[q * n:(q + 1) * n])
+                    for q in range(nq)], delta, sigs)
+    step = ca.Function("step", [x, u, f], [ca.mtimes(M[:, :n], x) + M[:, n] * u + M[:, n + 1]])
+    rng = np.random.default_rng(5)
+    uu = 3.0 * rng.standard_normal(model.steps)
+    xs, _, q = model.simulate(uu)
+    boundary = 0
+    for k in range(200):
+        xk = xs[k]
+        got = np.asarray(step(xk, uu[k], model.F[:, k].ravel())).ravel()
+        np.testing.assert_allclose(got, xs[k + 1], rtol=1e-12, atol=1e-15)
+        # the same state moved onto a switching hyperplane: H(0) = 1 on both sides' definitions
+        row = int(rng.integers(model.P.shape[0]))
+        pr = model.P[row]
+        on = xk + pr * (model.beta[row] - pr @ xk) / (pr @ pr)
+        if abs(pr @ on - model.beta[row]) == 0.0:
+            boundary += 1
+            qb = model.location(on)
+            want = model.A[qb] @ on + model.B[qb] * uu[k] + model.F[qb, k]
+            got = np.asarray(step(on, uu[k], model.F[:, k].ravel())).ravel()
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
+    assert set(np.unique(q[:200])) == {0, 1} and boundary > 0

@@ -4,8 +4,8 @@
    localhost, private domain): trials/s end to end, and the learner latency Trial received ->
    Feedforward published, observed by a subscriber process-external to the learner (the
    monitor receives both messages; so the figure includes one DDS hop each way). Also the
-   truth simulation's time per trial measured in this process (truth_trial_ms) and what
-   remains of the trial period after it and the law update (ros_ms_per_trial).
+   truth simulation's time per trial, measured in this process just before (truth_trial_ms):
+   the floor of the trial period, whatever ROS costs.
 2. Trial logger throughput: pre-serialised 100 000-sample Trial messages (2.4 MB each) published
    as fast as the reliable QoS lets them through (at most 8 unacknowledged), MB/s of Trial data
    from the first publish until the bag is finalised, and drops (bag count vs published).
@@ -52,6 +52,7 @@ def bench_graph(plant, law, trials, env, work, monitor):
     from ilc_nodes.learner_node import STATUS_QOS
     from sim_plants.nodes.plant_node import FEEDFORWARD_SUB_QOS, TRIAL_QOS
 
+    sim_ms = truth_trial_ms(plant)  # just before the graph: the machine's load varies
     ns = f"/{plant}"
     t_trial, t_ff = {}, {}
     monitor.subscribe(f"{ns}/trial", Trial, TRIAL_QOS, callback=lambda t, m: t_trial.setdefault(int(m.trial), t))
@@ -75,11 +76,8 @@ def bench_graph(plant, law, trials, env, work, monitor):
     span = t_trial[ks[-1]] - t_trial[ks[0]]
     lat = np.array([t_ff[k + 1] - t_trial[k] for k in ks if k + 1 in t_ff]) * 1e3
     upd = np.array([s.update_seconds for s in monitor.messages(f"{ns}/learning_status")]) * 1e3
-    tps = (len(ks) - 1) / span if span > 0 else None
-    sim_ms = truth_trial_ms(plant)
-    return {"plant": plant, "law": law, "n_samples": rows[0]["n"], "trials": trials, "trials_per_second": tps,
-            "truth_trial_ms": sim_ms,
-            "ros_ms_per_trial": 1e3 / tps - sim_ms - float(np.median(upd)) if tps else None,
+    return {"plant": plant, "law": law, "n_samples": rows[0]["n"], "trials": trials,
+            "trials_per_second": (len(ks) - 1) / span if span > 0 else None, "truth_trial_ms": sim_ms,
             "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p95": float(np.percentile(lat, 95)),
             "latency_ms_max": float(lat.max()), "law_update_ms_p95": float(np.percentile(upd, 95)),
             "logged_trials": len(rows), "stale_trials": int(stale)}

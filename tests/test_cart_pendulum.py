@@ -104,6 +104,9 @@ def test_singular_angle_guard_and_nan_are_refused():
     assert law.trial == 0
     with pytest.raises(LawError, match=r"unknown cart-pendulum option.*mfinal.*known: \['gamma', 'm_final'\]"):
         SETUP.make_law("ililc", REF, {"mfinal": 2})
+    for bad in ("abc", 0, 1.5):
+        with pytest.raises(LawError, match="m_final"):
+            SETUP.make_law("ililc", REF, {"m_final": bad})
 
 
 def _run(law, truth, trials):

@@ -81,11 +81,14 @@ class CartPendulumSetup(PlantSetup):
         """Stable inverse by Procedure 4.1, warm-started at the feedback-only trajectory (4.43)."""
         r = np.asarray(reference, dtype=float)
         f_eta, f_u, guard = cp.casadi_inverse(NOMINAL, TS, G, math.radians(PARAMS["max_angle_deg"]))
+        m_final = PARAMS["m_final"] if m_final is None else m_final
+        if isinstance(m_final, bool) or not isinstance(m_final, int | np.integer) or m_final < 1:
+            raise LawError(f"m_final (Picard iterations) must be a whole number >= 1, got {m_final!r}")
         M = r.size - 2
         X = cp.simulate(NOMINAL, r, np.zeros(r.size), TS, G)
         return PicardStableInverse(
             f_eta, f_u, r.size, 2, params=r[:M, None], warm_start=X[:M, 2:4],
-            m_final=int(PARAMS["m_final"] if m_final is None else m_final), terminal="beyond", guard=guard,
+            m_final=int(m_final), terminal="beyond", guard=guard,
             guard_message=f"pendulum angle reaches {PARAMS['max_angle_deg']} deg, near the singular angle "
                           "35.26 deg where the relative degree is lost")
 

@@ -69,6 +69,8 @@ class LtiNmpSetup(PlantSetup):
 
     def truth(self, reference, seed=0, model_error=None):
         err = PARAMS["model_error"] if model_error is None else float(model_error)
+        if not np.isfinite(err) or err <= -1.0:
+            raise ValueError(f"model error (relative input-gain error) must be finite and > -1, got {err}")
         return LtiNmpPlant(len(reference), B * (1.0 + err), seed)
 
     def make_law(self, law, reference, options=None) -> Law:

@@ -44,6 +44,9 @@ def test_no_relative_degree_is_a_clear_error():
     out = ca.Function("h", [x], [x[0]])  # the input never reaches the output
     with pytest.raises(RelativeDegreeError, match="never depends"):
         CasadiLiftedModel(step, out, np.zeros(2), 20)
+    step3, out3 = _toy_step(3)
+    with pytest.raises(RelativeDegreeError, match="too short"):  # 3 samples = 2 steps < mu = 3
+        CasadiLiftedModel(step3, out3, np.zeros(3), 3)
 
 
 @pytest.mark.parametrize("mu", [1, 2, 3])

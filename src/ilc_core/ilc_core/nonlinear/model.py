@@ -71,6 +71,9 @@ def find_relative_degree(step: ca.Function, output: ca.Function, x0, params=None
         if np.any(np.abs(dy[1:]) > tol):
             raise RelativeDegreeError(f"d y({mu})/d u(0) = 0 at the nominal point u = 0 but not elsewhere: "
                                       "the model is singular there")
+    if params.shape[0] < max_degree:
+        raise RelativeDegreeError(f"no relative degree <= {params.shape[0]} within the {params.shape[0]} step(s) "
+                                  "given: the trial is too short to find it")
     raise RelativeDegreeError(f"no relative degree <= {max_degree}: the output never depends on the input")
 
 

@@ -131,7 +131,7 @@ class PlantNode(Node):
         self._latest = (-1, u)
         self.startup_pulse = u
         self.get_logger().info(f"start-up pulse from {self.pulse_service} ({self.pulse_method}): "
-                               f"{u.size} samples, max |u| {np.max(np.abs(u)):.4g} V")
+                               f"{pulse.size} samples (zero-padded to {self.n}), max |u| {np.max(np.abs(u)):.4g} V")
 
     # --- callbacks: wiring only ---------------------------------------------------------------
     def _on_feedforward(self, msg) -> None:

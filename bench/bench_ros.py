@@ -1,11 +1,11 @@
 """ROS node-layer benchmark; prints ONE JSON object.
 
 1. Printhead + ILILC through ROS with the trial logger on (separate processes, Fast DDS on
-   localhost, private domain): trials/s end to end, and the learner latency Trial received ->
-   Feedforward published, observed by a subscriber process-external to the learner (the
-   monitor receives both messages; so the figure includes one DDS hop each way). Also the
-   truth simulation's time per trial, measured in this process just before (truth_trial_ms):
-   the floor of the trial period, whatever ROS costs.
+   localhost, private domain): trials/s end to end; the learner latency from the plant
+   publishing Trial k to the learner publishing Feedforward k+1 (header stamps, one system
+   clock: one DDS hop, deserialisation, validation, the law update, publishing); plant_ms,
+   Feedforward k+1 published -> Trial k+1 published (one hop and the simulated trial); and the
+   truth simulation's time per trial measured in this process just before (truth_trial_ms).
 2. Trial logger throughput: pre-serialised 100 000-sample Trial messages (2.4 MB each) published
    as fast as the reliable QoS lets them through (at most 8 unacknowledged), MB/s of Trial data
    from the first publish until the bag is finalised, and drops (bag count vs published).
@@ -54,10 +54,10 @@ def bench_graph(plant, law, trials, env, work, monitor):
 
     sim_ms = truth_trial_ms(plant)  # just before the graph: the machine's load varies
     ns = f"/{plant}"
-    t_trial, t_ff = {}, {}
-    monitor.subscribe(f"{ns}/trial", Trial, TRIAL_QOS, callback=lambda t, m: t_trial.setdefault(int(m.trial), t))
+    t_trial, t_ff = {}, {}  # header stamps [s]: when the plant / the learner published (one system clock)
+    monitor.subscribe(f"{ns}/trial", Trial, TRIAL_QOS, callback=lambda t, m: t_trial.setdefault(int(m.trial), stamp(m)))
     monitor.subscribe(f"{ns}/feedforward", Feedforward, FEEDFORWARD_SUB_QOS,
-                      callback=lambda t, m: t_ff.setdefault(int(m.trial), t))
+                      callback=lambda t, m: t_ff.setdefault(int(m.trial), stamp(m)))
     status = monitor.subscribe(f"{ns}/learning_status", LearningStatus, STATUS_QOS)
     logger = start("trial_logger", "", {"output": str(work / "graph_bag")}, env, work / "graph_logger.log")
     learner = start("learner", ns, {"model": plant, "law": law}, env, work / "graph_learner.log")
@@ -75,12 +75,18 @@ def bench_graph(plant, law, trials, env, work, monitor):
     ks = sorted(t_trial)
     span = t_trial[ks[-1]] - t_trial[ks[0]]
     lat = np.array([t_ff[k + 1] - t_trial[k] for k in ks if k + 1 in t_ff]) * 1e3
+    plant_ms = np.array([t_trial[k + 1] - t_ff[k + 1] for k in ks if k + 1 in t_ff and k + 1 in t_trial]) * 1e3
     upd = np.array([s.update_seconds for s in monitor.messages(f"{ns}/learning_status")]) * 1e3
     return {"plant": plant, "law": law, "n_samples": rows[0]["n"], "trials": trials,
             "trials_per_second": (len(ks) - 1) / span if span > 0 else None, "truth_trial_ms": sim_ms,
             "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p95": float(np.percentile(lat, 95)),
             "latency_ms_max": float(lat.max()), "law_update_ms_p95": float(np.percentile(upd, 95)),
+            "plant_ms_p50": float(np.percentile(plant_ms, 50)),
             "logged_trials": len(rows), "stale_trials": int(stale)}
+
+
+def stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def truth_trial_ms(plant, repeats=5):

@@ -98,13 +98,26 @@ class PlantSetup(ABC):
 
 
 def load_reference(path) -> np.ndarray:
-    """Read a reference from .npy or a one-column (or last-column) .csv file."""
+    """Read a reference from a 1-D (or one-column) .npy file or a one-column (or last-column) .csv file."""
     path = str(path)
     if path.endswith(".npy"):
         data = np.load(path)
+        if data.ndim == 2 and data.shape[1] == 1:
+            data = data[:, 0]
+        if data.ndim != 1:
+            raise ValueError(f"reference in {path} must be 1-D or a single column, got shape {data.shape}")
     elif path.endswith(".csv"):
         data = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
         data = data[:, -1]
     else:
         raise ValueError(f"reference file must be .csv or .npy: {path}")
-    return as_trial_vector(f"reference from {path}", np.ravel(data))
+    return as_trial_vector(f"reference from {path}", data)
+
+
+def number_option(options: dict, key: str, default, pop: bool = False) -> float:
+    """Law option ``key`` as a float (``default`` when absent); LawError naming the key otherwise."""
+    value = options.pop(key, default) if pop else options.get(key, default)
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise LawError(f"law option {key!r} must be a number, got {value!r}") from None

@@ -19,7 +19,7 @@ from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear import CasadiLiftedModel
 from sim_plants.cart_pendulum import model as cp
 from sim_plants.msd.perturb import relative_error
-from sim_plants.plant import Plant, PlantSetup
+from sim_plants.plant import Plant, PlantSetup, number_option
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
 OPTIONS = {"m_final", "gamma"}  # --option KEY=VALUE accepted by make_law
@@ -105,5 +105,5 @@ class CartPendulumSetup(PlantSetup):
             return IlilcLaw(reference, inverse) if law == "ililc" else StableInversionLaw(reference, inverse)
         model = self.control_model(reference)
         if law == "gradient":
-            return GradientLaw(reference, model, float(options.get("gamma", PARAMS["gradient_gamma"])))
+            return GradientLaw(reference, model, number_option(options, "gamma", PARAMS["gradient_gamma"]))
         return NewtonLaw(reference, model)

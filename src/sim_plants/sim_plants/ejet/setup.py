@@ -25,7 +25,7 @@ from ilc_core.metrics import trial_metrics
 from sim_plants.ejet.control import EjetControlModel
 from sim_plants.ejet.params import EjetParams, load_yaml
 from sim_plants.ejet.truth import EjetValidityError, TruthSimulator
-from sim_plants.plant import Plant, PlantSetup
+from sim_plants.plant import Plant, PlantSetup, number_option
 
 SIM = load_yaml()["simulation"]
 LEARN = load_yaml()["learning"]
@@ -145,7 +145,7 @@ class EjetSetup(PlantSetup):
         else:
             lifted = model.lifted_model()
             sigma = np.linalg.norm(lifted.jacobian(lifted.lifting.input(u0)), 2)
-            gamma = float(options.pop("gamma", LEARN["gradient_step"] / sigma**2))
+            gamma = number_option(options, "gamma", LEARN["gradient_step"] / sigma**2, pop=True)
             learner = EjetGradientLaw(reference, lifted, gamma=gamma)
         if options:
             raise LawError(f"unknown option(s) for law {law!r} on ejet: {', '.join(sorted(options))}")
@@ -181,7 +181,7 @@ class EjetSetup(PlantSetup):
 
 
 def _step_option(options: dict, default: float) -> float:
-    step = float(options.pop("step", default))
+    step = number_option(options, "step", default, pop=True)
     if not 0.0 < step <= 1.0:
         raise LawError(f"step length must be in (0, 1], got {step}")
     return step

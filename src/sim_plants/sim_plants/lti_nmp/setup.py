@@ -18,7 +18,7 @@ from ilc_core.laws.prior_art import PriorArtLaw
 from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear import Lifting, LinearLiftedMap
 from sim_plants.cart_pendulum.setup import rest_to_rest
-from sim_plants.plant import Plant, PlantSetup
+from sim_plants.plant import Plant, PlantSetup, number_option
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
 OPTIONS = {"gain_factor", "gamma1", "gamma0", "gamma"}  # --option KEY=VALUE accepted by make_law
@@ -83,13 +83,13 @@ class LtiNmpSetup(PlantSetup):
         if law == "feedback":
             return NoLearningLaw(reference)
         if law == "prior-art":
-            gain = float(options.get("gain_factor", PARAMS["gain_factor"])) / float(C @ B)  # (A.4)
-            return PriorArtLaw(reference, gain, float(options.get("gamma1", PARAMS["gamma1"])),
-                               float(options.get("gamma0", PARAMS["gamma0"])))
+            gain = number_option(options, "gain_factor", PARAMS["gain_factor"]) / float(C @ B)  # (A.4)
+            return PriorArtLaw(reference, gain, number_option(options, "gamma1", PARAMS["gamma1"]),
+                               number_option(options, "gamma0", PARAMS["gamma0"]))
         if law in ("ililc", "stable-inversion"):
             inverse = LtiStableInverse(A, B, C, n)
             return IlilcLaw(reference, inverse) if law == "ililc" else StableInversionLaw(reference, inverse)
         model = LinearLiftedMap(Lifting(n, 1), lifted_matrix(n), name="App. A lifted model")
         if law == "gradient":
-            return GradientLaw(reference, model, float(options.get("gamma", PARAMS["gradient_gamma"])))
+            return GradientLaw(reference, model, number_option(options, "gamma", PARAMS["gradient_gamma"]))
         return NewtonLaw(reference, model)

@@ -15,7 +15,7 @@ from ilc_core.laws.none import NoLearningLaw
 from ilc_core.nonlinear import CasadiLiftedModel
 from sim_plants.msd import model as msd
 from sim_plants.msd.perturb import relative_error
-from sim_plants.plant import Plant, PlantSetup
+from sim_plants.plant import Plant, PlantSetup, number_option
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
 OPTIONS = {"gamma", "track_condition", "solver"}  # --option KEY=VALUE accepted by make_law
@@ -70,6 +70,6 @@ class MsdSetup(PlantSetup):
             return NoLearningLaw(reference)
         model = self.control_model(len(reference))
         if law == "gradient":
-            return GradientLaw(reference, model, float(options.get("gamma", PARAMS["gradient_gamma"])))
+            return GradientLaw(reference, model, number_option(options, "gamma", PARAMS["gradient_gamma"]))
         return NewtonLaw(reference, model, track_condition=bool(options.get("track_condition", False)),
                          solver=str(options.get("solver", PARAMS["newton_solver"])))

@@ -32,7 +32,7 @@ from ilc_core.qfilter import TimeVaryingQ, default_width
 from sim_plants.murd.axis import AxisPlant, control_model
 from sim_plants.murd.contour import ContourMetric
 from sim_plants.murd.path import reference_path
-from sim_plants.plant import PlantSetup
+from sim_plants.plant import PlantSetup, number_option
 
 PARAMS = yaml.safe_load(pathlib.Path(__file__).with_name("params.yaml").read_text())
 SAMPLE_TIME = float(PARAMS["sample_time"])
@@ -67,16 +67,16 @@ def build_law(axis: str, law: str, reference, options: dict | None = None) -> La
     if law == "none":
         return NoLearningLaw(reference)
     model = control_model(PARAMS["axes"][axis], reference.size, SAMPLE_TIME)
-    kp, kd = float(opts["kp"]), float(opts["kd"])
+    kp, kd = number_option(opts, "kp", None), number_option(opts, "kd", None)
     if law == "ptype":
-        return PTypeLaw(reference, gain=float(opts.get("gain", kp)), relative_degree=model.relative_degree)
+        return PTypeLaw(reference, gain=number_option(opts, "gain", kp), relative_degree=model.relative_degree)
     if law == "pd":
-        q = fixed_q(float(opts.get("q_hz", opts["omega0_hz"])), reference.size, causal=True)
+        q = fixed_q(number_option(opts, "q_hz", opts["omega0_hz"]), reference.size, causal=True)
         return PDTypeLaw(reference, model, kp, kd, q)
     if law == "norm-optimal":
-        q = fixed_q(float(opts.get("q_hz", opts["norm_optimal_q_hz"])), reference.size, causal=False)
-        return NormOptimalLaw(reference, model, float(opts["weight_error"]), float(opts["weight_input"]),
-                              float(opts["weight_change"]), q)
+        q = fixed_q(number_option(opts, "q_hz", opts["norm_optimal_q_hz"]), reference.size, causal=False)
+        weights = (number_option(opts, key, None) for key in ("weight_error", "weight_input", "weight_change"))
+        return NormOptimalLaw(reference, model, *weights, q)
     cfg = {k: v for k, v in opts.items() if k in _ADAPTIVE_KEYS - {"kp", "kd"}}
     config = AdaptiveQConfig.from_options({**cfg, "causal": law == "adaptive-q"})
     return AdaptiveQLaw(reference, model, kp, kd, config)

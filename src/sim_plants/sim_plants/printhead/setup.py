@@ -27,7 +27,7 @@ from ilc_core.laws.newton import NewtonLaw
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear.lifting import Lifting
-from sim_plants.plant import Plant, PlantSetup
+from sim_plants.plant import Plant, PlantSetup, number_option
 from sim_plants.printhead.models import PARAMS, TruthLoop, control_model
 from sim_plants.printhead.multirate import MultirateLaw
 from sim_plants.printhead.rates import downsample
@@ -106,9 +106,9 @@ class PrintheadSetup(PlantSetup):
             return IlilcLaw(r_slow, inverse, **filt)
         lifted = PWALiftedModel(model)
         if law == "gradient":
-            return GradientLaw(r_slow, lifted, float(opts.get("gamma", PARAMS["gradient_gain"])), **filt)
+            return GradientLaw(r_slow, lifted, number_option(opts, "gamma", PARAMS["gradient_gain"]), **filt)
         if law == "ptype":
-            return LiftedPTypeLaw(r_slow, Lifting(r_slow.size, 1), float(opts.get("gain", PARAMS["ptype_gain"])),
+            return LiftedPTypeLaw(r_slow, Lifting(r_slow.size, 1), number_option(opts, "gain", PARAMS["ptype_gain"]),
                                   **filt)
         return PrintheadNewtonLaw(r_slow, lifted, **filt)
 

@@ -92,3 +92,18 @@ def test_learner_core_max_input():
     core = LearnerCore("lag", "ptype", options={"gain": 100.0}, max_input=0.5)
     out = core.process(0, "lag", core.reference, np.zeros(200), np.zeros(200))
     assert np.max(np.abs(out.feedforward)) == 0.5
+
+
+def test_learner_core_reports_the_laws_own_message():
+    """An adaptive-Q switch (accepted or refused) reaches LearningStatus.message."""
+    core = LearnerCore("murd-x", "adaptive-q", options={"dwell": 2})
+    from sim_plants.registry import get_setup
+
+    truth = get_setup("murd-x").truth(core.reference, seed=0)
+    messages = []
+    for k in range(4):
+        res = truth.run_trial(core.feedforward)
+        messages.append(core.process(k, "murd-x", core.reference, res.input, res.output).message)
+    switched = [m for m in messages if "Q switch" in m]
+    assert switched and all(m == "" for m in messages if m not in switched), messages
+    assert len(switched) == len(set(switched))  # each switch reported once

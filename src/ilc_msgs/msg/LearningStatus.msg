@@ -11,7 +11,7 @@ uint32 trial                # index of the trial that was just processed
 string law                  # learning law in use
 float64 error_rms           # [output units] RMS of e = r - y over the trial
 float64 error_max           # [output units] max |e| over the trial
-float64 nrmse               # RMS(e) / RMS(r), dimensionless
+float64 nrmse               # RMS(e) / max|r| (Spiegel 4.59 / 5.86; ilc_core.metrics), dimensionless
 float64 update_seconds      # [s] wall time of the law update
 uint8 state                 # one of STATE_*
 string message              # human-readable reason (e.g. why a trial was rejected)

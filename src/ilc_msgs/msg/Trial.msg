@@ -2,7 +2,7 @@
 # reference, input and output have the same length N (samples k = 0 .. N-1, spacing sample_time).
 
 std_msgs/Header header      # stamp: end of the trial; frame_id unused
-string plant                # plant name, e.g. "printhead", "murd/x", "inkjet_channel"
+string plant                # plant name, e.g. "printhead", "murd-x", "inkjet" (sim_plants registry)
 uint32 trial                # index of this trial, 0-based
 float64 sample_time         # [s] sample time T of reference, input and output
 int64 feedforward_trial     # trial index of the Feedforward that was applied; -1 = the plant's initial input

@@ -103,6 +103,11 @@ class LearnerCore:
         u = np.asarray(u, dtype=np.float64)
         return np.clip(u, -self.max_input, self.max_input) if math.isfinite(self.max_input) else u
 
+    def _new_law_message(self, before: str) -> str:
+        """What the law reported in this update (e.g. an accepted or refused Q switch), if new."""
+        after = getattr(self.law, "message", "")
+        return after if after != before else ""
+
     # --- one trial -----------------------------------------------------------------------
     def process(self, trial: int, plant: str, r: np.ndarray, u: np.ndarray, y: np.ndarray) -> Outcome:
         problem = trial_problem(self.model, self.reference, plant, r, u, y)
@@ -116,8 +121,10 @@ class LearnerCore:
         state, message, dt = decision.state, decision.message, 0.0
         if decision.learn:
             t0 = time.perf_counter()
+            law_message = getattr(self.law, "message", "")
             try:
                 u_next = self.law.update(u, y)
+                message = _join(message, self._new_law_message(law_message))
             except (LawError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                 u_next = self.feedforward
                 state, message = STATE_HELD, f"update failed, last good feedforward kept: {exc}"
@@ -129,3 +136,7 @@ class LearnerCore:
         self.save()
         return Outcome(True, trial=trial, feedforward=self.feedforward, feedforward_trial=self.next_trial,
                        metrics=metrics, update_seconds=dt, state=state, message=message)
+
+
+def _join(*parts: str) -> str:
+    return "; ".join(p for p in parts if p)

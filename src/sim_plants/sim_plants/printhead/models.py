@@ -130,17 +130,24 @@ class TruthLoop:
         w_c = self.process_std * rng.standard_normal(n) if self.process_std else np.zeros(n)
         w_y = self.measurement_std * rng.standard_normal(n) if self.measurement_std else np.zeros(n)
         p, c = self.plant, self.ctrl
-        xp, xc = np.zeros(p.A.shape[0]), np.zeros(3)
+        # Plain Python floats: this loop is sequential (the switched controller), and numpy's
+        # per-call overhead on 3..5-element vectors dominated it (about 2x slower; results agree to ~1e-10 relative).
+        Ap, Bp, Cp = p.A.tolist(), p.B.tolist(), p.C.tolist()
+        Ac, Bc, Cc, Dc = c.A.tolist(), c.B.tolist(), c.C.tolist(), c.D.tolist()
+        n_p = len(Bp)
+        xp, xc = [0.0] * n_p, [0.0, 0.0, 0.0]
         y_true, y_meas = np.empty(n), np.empty(n)
         res = self.resolution
+        r, uw, wy = np.asarray(reference, float).tolist(), (u + w_c).tolist(), w_y.tolist()
         for k in range(n):
-            y = float(p.C @ xp)
+            y = sum(Cp[i] * xp[i] for i in range(n_p))
             y_true[k] = y
-            ym = (res * np.round(y / res) if res else y) + w_y[k]
+            ym = (res * round(y / res) if res else y) + wy[k]
             y_meas[k] = ym
-            e = reference[k] - ym
+            e = r[k] - ym
             q = c.location(xc[2])
-            cmd = float(c.C[q] @ xc) + c.D[q] * e + u[k] + w_c[k]
-            xp = p.A @ xp + p.B * cmd
-            xc = c.A @ xc + c.B * e
+            cq = Cc[q]
+            cmd = cq[0] * xc[0] + cq[1] * xc[1] + cq[2] * xc[2] + Dc[q] * e + uw[k]
+            xp = [sum(Ap[i][j] * xp[j] for j in range(n_p)) + Bp[i] * cmd for i in range(n_p)]
+            xc = [Ac[i][0] * xc[0] + Ac[i][1] * xc[1] + Ac[i][2] * xc[2] + Bc[i] * e for i in range(3)]
         return y_true, y_meas

@@ -275,3 +275,19 @@ def test_cache_unreadable_entry_is_a_miss(cache_dir):
     cache_dir.mkdir(parents=True)
     (cache_dir / f"{key}.json").write_text('{"truncated": ')
     assert cache.load(key) is None
+
+
+def test_lmi_residual_measures_violation_at_solver_point():
+    """The a-posteriori LMI check (design.py rejects points violating their LMIs by > 1e-5, relative)."""
+    import cvxpy as cp
+
+    from ilc_core.pulse.sdp import lmi_residual, psd
+
+    X, w = cp.Variable((2, 2), symmetric=True), cp.Variable()
+    cons = [psd(X, eps=0.0), w >= cp.trace(X)]
+    X.value, w.value = np.diag([4.0, -0.5]), 3.5
+    assert lmi_residual(cons) == pytest.approx(0.5 / 4.0)
+    X.value, w.value = np.diag([4.0, 0.5]), 4.0
+    assert lmi_residual(cons) == pytest.approx(0.5 / 4.5)
+    w.value = 4.5
+    assert lmi_residual(cons) == 0.0

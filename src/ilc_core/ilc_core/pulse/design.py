@@ -2,9 +2,10 @@
 
 All synthesis runs in the scaled, balanced design coordinates of model.py; results are converted to
 physical units (V, (m/s)^2) here and nowhere else. A design is returned only after it is verified:
-the filter is Schur stable, its Lyapunov costs at every vertex and on the masked grid (grid.py) do
-not exceed the LMI bound (relative tolerance CERT_RTOL for solver accuracy), and the truncated
-waveform's costs are evaluated exactly (h2.waveform_costs) and checked against the same bound.
+the solver's point satisfies its LMIs (relative violation <= LMI_RTOL), the filter is Schur stable,
+its Lyapunov costs at every vertex and on the masked grid (grid.py) do not exceed the LMI bound
+(relative tolerance CERT_RTOL for solver accuracy), and the truncated waveform's costs are evaluated
+exactly (h2.waveform_costs) and checked against the same bound.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from ilc_core.pulse.sdp import FilterSolution, SolveError
 from ilc_core.pulse.waveform import truncate
 
 CERT_RTOL = 1e-3        # bound check tolerance (relative), for solver accuracy
+LMI_RTOL = 1e-5         # largest relative LMI violation accepted at the solver's point (sdp.lmi_residual)
 COLLAPSE_RTOL = 0.02    # gamma_UB within 2 % of ||H_ref||^2: the design collapsed to "no pulse"
 FIR_ROUNDS = 8          # exchange rounds of the FIR minimax
 
@@ -81,6 +83,10 @@ def run_design(req) -> dict:
         sol = synthesise(req.method, model)
     except SolveError as exc:
         raise DesignError(str(exc), exc.status) from None
+    if not sol.residual <= LMI_RTOL:
+        raise DesignError(f"{req.method}: the {sol.solver} solution ({sol.status}) violates its own LMIs by "
+                          f"{sol.residual:.2g} (relative, > {LMI_RTOL:g}): the bound {sol.gamma * scale:.6g} is not "
+                          "certified", sol.status)
     radius = spectral_radius(sol.A)
     if not np.all(np.isfinite(sol.A)) or radius >= 1.0:
         raise DesignError(f"{req.method}: the recovered filter is not Schur stable (pole modulus {radius:.6f}, "

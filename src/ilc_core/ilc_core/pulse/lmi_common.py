@@ -14,7 +14,7 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from ilc_core.pulse.sdp import FilterSolution, psd, solve
+from ilc_core.pulse.sdp import FilterSolution, lmi_residual, psd, solve
 
 
 def common_lyapunov(vertices: list, what: str = "Theorem 1") -> FilterSolution:
@@ -42,4 +42,4 @@ def common_lyapunov(vertices: list, what: str = "Theorem 1") -> FilterSolution:
     A_F = np.linalg.solve(Xv.T, AtF.value.T).T
     C_F = np.linalg.solve(Xv.T, CtF.value.T).T
     return FilterSolution(A_F, BF.value.reshape(-1), C_F.reshape(-1), float(DF.value.item()), float(W.value),
-                          status, seconds, solver, float(np.linalg.cond(Xv)))
+                          status, seconds, solver, float(np.linalg.cond(Xv)), lmi_residual(cons))

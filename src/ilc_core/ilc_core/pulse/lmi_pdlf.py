@@ -19,7 +19,7 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from ilc_core.pulse.sdp import FilterSolution, psd, solve
+from ilc_core.pulse.sdp import FilterSolution, lmi_residual, psd, solve
 
 
 def recover(Z: np.ndarray, L11: np.ndarray, L13: np.ndarray, L31: np.ndarray, L33: float):
@@ -56,4 +56,5 @@ def parameter_dependent(vertices: list) -> FilterSolution:
     Z = np.block([[Z11.value, Z12.value], [Z21.value, Z22.value]])
     A_F, B_F, C_F, D_F, cond = recover(Z, L11.value, L13.value, L31.value, float(L33.value.item()))
     raw = {"Z": Z, "L11": L11.value, "L13": L13.value, "L31": L31.value, "L33": float(L33.value.item())}
-    return FilterSolution(A_F, B_F, C_F, D_F, float(W.value.item()), status, seconds, solver, cond, raw)
+    return FilterSolution(A_F, B_F, C_F, D_F, float(W.value.item()), status, seconds, solver, cond,
+                          lmi_residual(cons), raw)

@@ -21,7 +21,7 @@ ACCEPTED = ("optimal", "optimal_inaccurate")
 # dual objectives agreeing but both still 1 % above the optimum (Lemma 1). The paper's LMI Lab runs at
 # ~1e-2; the a-posteriori check guards the result.
 CLARABEL_OPTIONS = {"direct_solve_method": "faer", "tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6}
-SCS_OPTIONS = {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iters": 20_000}
+SCS_OPTIONS = {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iters": 10_000}
 
 
 @dataclass
@@ -37,6 +37,7 @@ class FilterSolution:
     seconds: float
     solver: str
     condition: float      # condition number of the matrix inverted in the recovery
+    residual: float = 0.0  # largest relative LMI violation at the solver's point (lmi_residual)
     raw: dict = field(default_factory=dict)  # solver variables the filter was recovered from
 
 
@@ -53,6 +54,17 @@ def sym(M):
 
 def psd(M, eps: float = EPS):
     return sym(M) >> eps * np.eye(M.shape[0])
+
+
+def lmi_residual(constraints) -> float:
+    """Largest violation of ``constraints`` at the solver's point, relative to the size of their entries:
+    max over constraints of residual / max(1, max |entry|) (residual = -lambda_min of an LMI, the excess
+    of a scalar inequality). An inaccurate solve can report a bound its own LMIs do not satisfy."""
+    worst = 0.0
+    for c in constraints:
+        scale = max([1.0] + [float(np.max(np.abs(a.value))) for a in c.args])
+        worst = max(worst, float(np.max(c.residual)) / scale)
+    return worst
 
 
 def solve(problem: cp.Problem, what: str) -> tuple[str, str, float]:

@@ -21,6 +21,10 @@ ACCEPTED = ("optimal", "optimal_inaccurate")
 # dual objectives agreeing but both still 1 % above the optimum (Lemma 1). The paper's LMI Lab runs at
 # ~1e-2; the a-posteriori check guards the result.
 CLARABEL_OPTIONS = {"direct_solve_method": "faer", "tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6}
+# Second attempt when Clarabel fails at full accuracy (Theorem 1 at n = 12 ends in NumericalError near
+# the optimum while Q - Z turns ill-conditioned): a 1e-3 gap, close to the paper's LMI Lab accuracy
+# (~1e-2), with feasibility still 1e-5; the status says so, and the LMI residual check still applies.
+CLARABEL_RELAXED = {"direct_solve_method": "faer", "tol_gap_abs": 1e-3, "tol_gap_rel": 1e-3, "tol_feas": 1e-5}
 SCS_OPTIONS = {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iters": 10_000}
 
 
@@ -68,19 +72,24 @@ def lmi_residual(constraints) -> float:
 
 
 def solve(problem: cp.Problem, what: str) -> tuple[str, str, float]:
-    """Solve with Clarabel, then SCS if Clarabel fails; return (status, solver, seconds)."""
+    """Solve with Clarabel, then Clarabel at a 1e-3 gap, then SCS; return (status, solver, seconds).
+
+    A status from a fallback attempt is suffixed with it, e.g. "optimal (gap 1e-3)"."""
     t0 = time.perf_counter()
     status, solver = "not solved", ""
-    for solver, opts in (("CLARABEL", CLARABEL_OPTIONS), ("SCS", SCS_OPTIONS)):
+    attempts = (("CLARABEL", CLARABEL_OPTIONS, ""), ("CLARABEL", CLARABEL_RELAXED, " (gap 1e-3)"),
+                ("SCS", SCS_OPTIONS, " (SCS fallback)"))
+    for solver, opts, note in attempts:
         try:
             problem.solve(solver=solver, **opts)
             status = problem.status
         except cp.error.SolverError as exc:
             status = f"solver error: {exc}"
         if status in ACCEPTED:
+            status += note
             break
     seconds = time.perf_counter() - t0
-    if status not in ACCEPTED:
+    if not status.startswith(ACCEPTED):
         kind = "infeasible" if status and "infeasible" in status else "failed"
         raise SolveError(f"{what} SDP {kind} (status {status!r} with {solver})", status)
     return status, solver, seconds

@@ -175,3 +175,18 @@ def test_rational_pulse_above_voltage_limit_is_rejected():
                                      voltage_limit=1.0), cache=False)
     assert resp["success"] is False
     assert "voltage_limit" in resp["message"] and "use method 'fir'" in resp["message"]
+
+
+def test_paper_realisation_reproduces_extraction_theorem2(nominal8):
+    """With the paper's eq. (4) realisation of the vertex plants, Theorem 2 on surrogate C (order 8) gives the
+    extraction's trial numbers (4.2): UB 69.47, LB 48.61, nominal 28.26. The service's observer-canonical
+    realisation certifies a lower bound (48.45, bench) for the same TF polytope: the slack certificate is
+    not invariant under the Delta-dependent change of coordinates between the two. Lemma 1 (exact) is."""
+    req = PulseRequest(method="robust-pdlf", plant_preset="khalate2012").validate()
+    r = run_design(req, realisation=channel.series_realisation)
+    assert r["gamma_upper"] == pytest.approx(69.47, rel=1e-3)
+    assert r["gamma_lower"] == pytest.approx(48.61, rel=1e-3)
+    assert r["nominal_cost"] == pytest.approx(28.26, rel=1e-3)
+    nominal = run_design(PulseRequest(method="nominal", plant_preset="khalate2012").validate(),
+                         realisation=channel.series_realisation)
+    assert nominal["gamma_upper"] == pytest.approx(nominal8["gamma_upper"], rel=1e-3)

@@ -67,10 +67,14 @@ def synthesise(method: str, model: DesignModel) -> FilterSolution:
     return parameter_dependent(vertices)
 
 
-def run_design(req) -> dict:
-    """Design and verify the pulse of a ResolvedRequest; Response fields plus a ``details`` dict."""
+def run_design(req, realisation=None) -> dict:
+    """Design and verify the pulse of a ResolvedRequest; Response fields plus a ``details`` dict.
+
+    ``realisation``: the state-space realisation of the vertex TFs (model.build_model; None = observer
+    canonical, what the service uses)."""
     reference = reference_for(req)
-    model = build_model(req.numerator, req.denominator, req.vertex_numerators, req.vertex_denominators, reference)
+    model = build_model(req.numerator, req.denominator, req.vertex_numerators, req.vertex_denominators, reference,
+                        realisation)
     grid = polytope_grid(req.vertex_numerators, req.vertex_denominators, req.grid_points)
     m1 = req.denominator.size
     A_g, B_g = model.plants(grid.coefficients[:, :m1], grid.coefficients[:, m1:])

@@ -11,6 +11,7 @@ physical filter F = (||H_ref|| kappa) F_s, and every physical cost is ||H_ref||^
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,6 +68,7 @@ class DesignModel:
     ref_norm_sq: float  # ||H_ref||_2^2 [(m/s)^2]
     T: np.ndarray       # plant balancing: x_canonical = T x_design
     T_inv: np.ndarray
+    realisation: Callable = None  # (num, den) batch -> (A, B, C); None = observer_canonical
 
     @property
     def input_scale(self) -> float:
@@ -80,7 +82,7 @@ class DesignModel:
 
     def plants(self, num: np.ndarray, den: np.ndarray):
         """Design-coordinate (A_S, B_S) of a batch of TFs (G, m+1) with this model's transform."""
-        A, B, _ = observer_canonical(num, den)
+        A, B, _ = (self.realisation or observer_canonical)(num, den)
         return self.T_inv @ A @ self.T, (B * self.kappa) @ self.T_inv.T
 
     def augmented(self, A_S: np.ndarray, B_S: np.ndarray):
@@ -95,9 +97,14 @@ class DesignModel:
         return At, Bs, Br, Ct
 
 
-def build_model(num, den, vnum, vden, reference: Reference) -> DesignModel:
-    """Scale and balance the nominal plant and the reference; map the vertices with the same T."""
-    A0, B0, C0 = observer_canonical(num, den)
+def build_model(num, den, vnum, vden, reference: Reference, realisation: Callable | None = None) -> DesignModel:
+    """Scale and balance the nominal plant and the reference; map the vertices with the same T.
+
+    ``realisation`` maps TF batches to affinely parameterised (A, B, C) with constant C (default
+    observer_canonical); it changes the conservatism of Theorems 1 and 2, not Lemma 1 (see docs/pulse.md).
+    """
+    realisation = realisation or observer_canonical
+    A0, B0, C0 = realisation(num, den)
     A0, B0 = A0[0], B0[0]
     kappa = 1.0 / np.sqrt(h2_norm_sq(A0, B0, C0))
     T, T_inv = balancing(A0, kappa * B0, C0)
@@ -105,6 +112,7 @@ def build_model(num, den, vnum, vden, reference: Reference) -> DesignModel:
     B_r = reference.B / np.sqrt(ref_norm_sq)
     Tr, Tr_inv = balancing(reference.A, B_r, reference.C)
     model = DesignModel(np.empty(0), np.empty(0), C0 @ T, T_inv @ A0 @ T, T_inv @ (kappa * B0),
-                        Tr_inv @ reference.A @ Tr, Tr_inv @ B_r, reference.C @ Tr, kappa, ref_norm_sq, T, T_inv)
+                        Tr_inv @ reference.A @ Tr, Tr_inv @ B_r, reference.C @ Tr, kappa, ref_norm_sq, T, T_inv,
+                        realisation)
     model.A_S, model.B_S = model.plants(vnum, vden)
     return model

@@ -36,6 +36,27 @@ def state_space(delta=(0.0, 0.0)):
     return A, B, C
 
 
+def series_realisation(numerators, denominators):
+    """Batched eq. (4) realisation (A_S, B_S, C_S) of TFs of the structure of eq. (2) (only a1, a2 varying).
+
+    (a1, a2) are read off the denominator (q^2 + a1 q + a2)(q^2 + a3 q + a4): q^3 coefficient a1 + a3,
+    q^0 coefficient a2 a4; both are affine in (a1, a2), so convex combinations of vertex TFs map to the
+    same convex combinations of eq. (4) matrices (eq. 7). ValueError for TFs without that structure.
+    """
+    num, den = np.atleast_2d(numerators), np.atleast_2d(denominators)
+    A, B = [], []
+    for n, d in zip(num, den):
+        a1, a2 = d[1] - COEF["a3"], d[4] / COEF["a4"]
+        delta = (a1 / COEF["a1"] - 1.0, a2 / COEF["a2"] - 1.0)
+        ref_num, ref_den = transfer_function(delta)
+        if not (np.allclose(ref_den, d, rtol=1e-9, atol=1e-12) and np.allclose(ref_num, n, rtol=1e-9, atol=1e-15)):
+            raise ValueError("transfer function does not have the structure of eq. (2) with only a1, a2 varying")
+        a, b, c = state_space(delta)
+        A.append(a)
+        B.append(b)
+    return np.array(A), np.array(B), c
+
+
 def transfer_function(delta=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
     """(numerator, denominator) of eq. (2) in descending powers of q; numerator padded to the
     denominator's length (leading zero: strictly proper, relative degree 1)."""

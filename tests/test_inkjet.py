@@ -119,3 +119,17 @@ def test_experiment_cli_norm_optimal_error_falls():
     trials = json.loads(out.stdout)["trials"]
     assert len(trials) == 10
     assert trials[-1]["nrmse"] < 0.3 * trials[0]["nrmse"]
+
+
+def test_setup_law_options_refused_by_name():
+    from ilc_core.law import LawError
+
+    setup = get_setup("inkjet")
+    ref = setup.default_reference()
+    with pytest.raises(LawError, match="unknown inkjet norm-optimal option"):
+        setup.make_law("norm-optimal", ref, {"gain": 3})
+    with pytest.raises(LawError, match="'weight_change' must be a number"):
+        setup.make_law("norm-optimal", ref, {"weight_change": "abc"})
+    with pytest.raises(LawError, match="not available for plant 'inkjet'"):
+        setup.make_law("ptype", ref)
+    assert setup.make_law("norm-optimal", ref, {"weight_change": "1e-2"}).weight_change == 0.01

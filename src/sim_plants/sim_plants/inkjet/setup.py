@@ -16,12 +16,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import lfilter
 
-from ilc_core.law import Law
+from ilc_core.law import Law, LawError
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.norm_optimal import NormOptimalLaw
 from ilc_core.lifted.model import LiftedLTI
 from sim_plants.inkjet.channel import PARAMS, SAMPLE_TIME, transfer_function, vertices
-from sim_plants.plant import Plant, PlantSetup
+from sim_plants.plant import Plant, PlantSetup, number_option
 
 SETUP = PARAMS["setup"]
 
@@ -72,10 +72,15 @@ class InkjetSetup(PlantSetup):
 
     def make_law(self, law, reference, options=None) -> Law:
         self.check_law(law)
-        opts = {**SETUP["laws"], **(options or {})}
+        options = dict(options or {})
+        known = set(SETUP["laws"]) if law == "norm-optimal" else set()
+        unknown = set(options) - known
+        if unknown:
+            raise LawError(f"unknown inkjet {law} option(s) {sorted(unknown)}; known: {sorted(known)}")
         if law == "none":
             return NoLearningLaw(reference)
         num, den = transfer_function()
         model = LiftedLTI.from_transfer_function(num, den, np.asarray(reference).size, SAMPLE_TIME)
-        return NormOptimalLaw(reference, model, float(opts["weight_error"]), float(opts["weight_input"]),
-                              float(opts["weight_change"]))
+        weights = [number_option(options, k, SETUP["laws"][k]) for k in ("weight_error", "weight_input",
+                                                                         "weight_change")]
+        return NormOptimalLaw(reference, model, *weights)

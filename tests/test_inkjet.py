@@ -101,10 +101,10 @@ def test_setup_truth_and_noise():
     setup = get_setup("inkjet")
     assert isinstance(setup, InkjetSetup) and setup.laws == ("none", "norm-optimal")
     ref = setup.default_reference()
-    assert ref.size == 400 and ref[0] == 0.0
-    np.testing.assert_allclose(ref, design_reference(400))
+    assert ref.size == 800 and ref[0] == 0.0  # the default rational pulse length: designs fit one trial
+    np.testing.assert_allclose(ref, design_reference(800))
     truth = setup.truth(ref, seed=1, model_error=0.0)
-    u = np.zeros(400)
+    u = np.zeros(800)
     u[:32] = trapezoid(channel.PARAMS["surrogate_reference"])
     num, den = channel.transfer_function()
     noise = truth.run_trial(u).output - lfilter(num, den, u)
@@ -118,7 +118,9 @@ def test_experiment_cli_norm_optimal_error_falls():
     assert out.returncode == 0, out.stderr
     trials = json.loads(out.stdout)["trials"]
     assert len(trials) == 10
-    assert trials[-1]["nrmse"] < 0.3 * trials[0]["nrmse"]
+    nrmse = [t["nrmse"] for t in trials]
+    assert all(b < a for a, b in zip(nrmse, nrmse[1:]))  # monotone with the truth at Delta_1, model nominal
+    assert nrmse[-1] < 0.5 * nrmse[0]
 
 
 def test_setup_law_options_refused_by_name():
@@ -133,3 +135,4 @@ def test_setup_law_options_refused_by_name():
     with pytest.raises(LawError, match="not available for plant 'inkjet'"):
         setup.make_law("ptype", ref)
     assert setup.make_law("norm-optimal", ref, {"weight_change": "1e-2"}).weight_change == 0.01
+    assert setup.make_law("norm-optimal", ref).weight_change == channel.PARAMS["setup"]["laws"]["weight_change"]

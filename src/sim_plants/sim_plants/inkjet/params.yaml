@@ -39,7 +39,7 @@ design:
   grid_points: 101            # masked grid per axis for the worst case
 # Inkjet plant setup (sim_plants registry "inkjet"): one trial = one actuation pulse, from rest
 setup:
-  n_samples: 400              # [samples] trial length (100 us)
+  n_samples: 800              # [samples] trial length (200 us): the default rational pulse length
   truth_vertex: 0             # truth channel at Delta = truth_model_error * Delta_(v+1) (0: printed Delta_1)
   truth_model_error: 1.0      # default blend from nominal (0) to that vertex (1)
   measurement_noise: 1.0e-3   # [m/s] std of the meniscus-velocity measurement (surrogate)
@@ -47,7 +47,7 @@ setup:
   laws:                       # defaults of --option
     weight_error: 1.0         # norm-optimal q_e [1/(m/s)^2]
     weight_input: 0.0         # norm-optimal r [1/V^2]
-    weight_change: 1.0e-3     # norm-optimal s [1/V^2]
+    weight_change: 1.0e-1     # norm-optimal s [1/V^2] (1e-3 diverges after 3 trials with the truth at Delta_1)
 # DoD-frequency simulation
 dod:
   drops: 12                   # pulses per train

@@ -1,6 +1,7 @@
 """Setup of the inkjet plant: one trial = one actuation pulse through the channel of Khalate et al.
 
-Trial: the pulse u [V] of N = setup.n_samples samples (Ts = 0.25 us) drives the channel H(q, Delta),
+Trial: the pulse u [V] of N = setup.n_samples = 800 samples (200 us, the default length of the designed
+rational pulses, which are certified only from ~800 samples on) drives the channel H(q, Delta),
 eq. (2)-(7), from rest; the output is the meniscus velocity y [m/s] over the same N samples.
 Truth: the channel at Delta = model_error * Delta_v (v = setup.truth_vertex, default the printed
 Delta_1 at model_error = 1; 0 = the nominal model) plus white measurement noise of

@@ -19,11 +19,14 @@ def to_pulse_request(msg):
     vcount = int(msg.vertex_count)
     vnum, vden = list(msg.vertex_numerators), list(msg.vertex_denominators)
     if vcount:
+        # with an explicit model the row width is known; with a preset the designer checks it
         for name, flat, width in (("vertex_numerators", vnum, len(msg.numerator)),
                                   ("vertex_denominators", vden, len(msg.denominator))):
-            if width == 0 or len(flat) != vcount * width:
+            if width and len(flat) != vcount * width:
                 raise PulseRequestError(f"{name} has {len(flat)} values, expected vertex_count x {width} = "
                                         f"{vcount * width}")
+            if not width and (not flat or len(flat) % vcount):
+                raise PulseRequestError(f"{name} has {len(flat)} values, not a multiple of vertex_count {vcount}")
         vnum = np.asarray(vnum, dtype=float).reshape(vcount, -1).tolist()
         vden = np.asarray(vden, dtype=float).reshape(vcount, -1).tolist()
     elif vnum or vden:

@@ -69,6 +69,18 @@ def procs(ros_env):
     ps.stop_all()
 
 
+@pytest.fixture
+def monitor(ros_env, monkeypatch, tmp_path):
+    """An in-process rclpy node on the test's ROS_DOMAIN_ID that records what it subscribes to."""
+    from ilc_nodes.monitor import Monitor
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
+    m = Monitor(int(ros_env["ROS_DOMAIN_ID"]), "test_monitor")
+    yield m
+    m.close()
+
+
 def wait_for(predicate, timeout=20.0, interval=0.05, what="condition"):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

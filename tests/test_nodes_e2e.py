@@ -18,17 +18,6 @@ from ilc_nodes.graph import node_command, ros_args
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(150)]
 
 
-@pytest.fixture
-def monitor(ros_env, monkeypatch, tmp_path):
-    from ilc_nodes.monitor import Monitor
-
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
-    m = Monitor(int(ros_env["ROS_DOMAIN_ID"]), "test_monitor")
-    yield m
-    m.close()
-
-
 def start(procs, tmp_path, label, node, ns="", params=None):
     log = open(tmp_path / f"{label}.log", "w")
     p = procs.start(node_command(node) + ros_args(ns, params or {}), stdout=log)

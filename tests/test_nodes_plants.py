@@ -67,17 +67,6 @@ def test_murd_one_node_per_axis_adaptive_q_equals_offline(ros_env, tmp_path):
     assert {f"/murd/{a}/{k}" for a in "xyz" for k in ("trial", "feedforward", "learning_status")} <= topics
 
 
-@pytest.fixture
-def monitor(ros_env, monkeypatch, tmp_path):
-    from ilc_nodes.monitor import Monitor
-
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
-    m = Monitor(int(ros_env["ROS_DOMAIN_ID"]), "test_monitor")
-    yield m
-    m.close()
-
-
 def test_pulse_service_matches_offline_design_and_does_not_block(procs, monitor, tmp_path):
     """A real client's fir design equals the offline design_pulse; a bad request sent while the
     solve runs is answered first (reentrant group, multi-threaded executor)."""

@@ -11,17 +11,6 @@ from sim_plants.nodes.validation import to_array
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(90)]
 
 
-@pytest.fixture
-def monitor(ros_env, monkeypatch, tmp_path):
-    from ilc_nodes.monitor import Monitor
-
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "ros_log"))
-    m = Monitor(int(ros_env["ROS_DOMAIN_ID"]), "test_monitor")
-    yield m
-    m.close()
-
-
 def zero_trial(k, r):
     from ilc_msgs.msg import Trial
 

@@ -190,3 +190,22 @@ def test_paper_realisation_reproduces_extraction_theorem2(nominal8):
     nominal = run_design(PulseRequest(method="nominal", plant_preset="khalate2012").validate(),
                          realisation=channel.series_realisation)
     assert nominal["gamma_upper"] == pytest.approx(nominal8["gamma_upper"], rel=1e-3)
+
+
+@pytest.mark.parametrize("theorem", ["Theorem 1", "Theorem 2"])
+def test_polytope_without_robust_stability_is_infeasible(theorem):
+    """Two Schur vertices (eigenvalues 0.5) whose midpoint has an eigenvalue 2: no common (Theorem 1) nor
+    affine (Theorem 2) Lyapunov matrix certifies the polytope, so both SDPs must end in SolveError naming
+    the theorem and the infeasible status (design_pulse turns it into success=False with this message)."""
+    from ilc_core.pulse.lmi_common import common_lyapunov
+    from ilc_core.pulse.lmi_pdlf import parameter_dependent
+    from ilc_core.pulse.sdp import SolveError
+
+    A1 = np.array([[0.5, 3.0], [0.0, 0.5]])
+    assert np.max(np.abs(np.linalg.eigvals((A1 + A1.T) / 2))) == pytest.approx(2.0)
+    Bs, Br, Ct = np.array([1.0, 0.0]), np.array([0.0, 1.0]), np.array([1.0, 0.0])
+    vertices = [(A1, Bs, Br, Ct), (A1.T, Bs, Br, Ct)]
+    synth = common_lyapunov if theorem == "Theorem 1" else parameter_dependent
+    with pytest.raises(SolveError, match=f"{theorem} SDP infeasible") as err:
+        synth(vertices)
+    assert "infeasible" in err.value.status

@@ -87,3 +87,17 @@ def test_log_errors_are_clear(tmp_path, lag_bag):
     assert code == 2 and "ilc:" in err
     code, _, err = ilc("log", "plot", str(lag_bag), "-o", str(tmp_path / "x.png"), "--trials", "99")
     assert code == 2 and "trial(s) [99] not in the log" in err
+
+
+def test_log_commands_accept_the_demo_log_directory(tmp_path, lag_bag):
+    """`ilc demo --log DIR` leaves DIR/bag/; DIR itself names the bag, two bags below it do not."""
+    import shutil
+
+    log = tmp_path / "demo_log"
+    shutil.copytree(lag_bag, log / "bag")
+    code, out, err = ilc("log", "info", str(log), "--json")
+    assert code == 0, err
+    assert json.loads(out)["plants"][0]["trials"]
+    shutil.copytree(lag_bag, log / "bag2")
+    code, _, err = ilc("log", "info", str(log))
+    assert code == 2 and "holds several bags" in err

@@ -243,12 +243,16 @@ class ReadResult:
 
 
 def mcap_path(path) -> pathlib.Path:
-    """The .mcap file of a bag directory (or the file itself)."""
+    """The .mcap file of a bag directory, of a log directory holding one bag (what `ilc demo`
+    leaves: <log>/bag/), or the file itself."""
     path = pathlib.Path(path)
     if path.is_dir():
-        files = sorted(path.glob("*.mcap"))
+        files = sorted(path.glob("*.mcap")) or sorted(path.glob("*/*.mcap"))
         if not files:
-            raise FileNotFoundError(f"no .mcap file in {path}")
+            raise FileNotFoundError(f"no .mcap file in {path} (nor in a bag directory below it)")
+        if len({f.parent for f in files}) > 1:
+            raise FileNotFoundError(f"{path} holds several bags; name one: "
+                                    f"{', '.join(str(f.parent) for f in files)}")
         return files[0]
     return path
 

@@ -10,7 +10,8 @@ from ilc_nodes.cli.common import CommandError, emit
 def register(sub):
     p = sub.add_parser("log", help="inspect, replay, export and plot MCAP trial logs",
                        description="Work with the bags written by the trial logger (a directory with "
-                                   "metadata.yaml + .mcap, or the .mcap file).")
+                                   "metadata.yaml + .mcap, a log directory holding one such bag as "
+                                   "`ilc demo --log DIR` leaves, or the .mcap file).")
     lsub = p.add_subparsers(dest="log_command", metavar="ACTION")
     i = lsub.add_parser("info", help="topics, message counts, trials and per-trial error")
     i.add_argument("path")

@@ -14,6 +14,19 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def pulse_cache_dir(tmp_path_factory):
+    """Pulse designs of the whole run are cached in a temporary directory, never in the user's
+    ~/.cache (child processes inherit it through the environment)."""
+    old = os.environ.get("ILC_CACHE_DIR")
+    os.environ["ILC_CACHE_DIR"] = str(tmp_path_factory.mktemp("pulse-cache"))
+    yield os.environ["ILC_CACHE_DIR"]
+    if old is None:
+        os.environ.pop("ILC_CACHE_DIR", None)
+    else:
+        os.environ["ILC_CACHE_DIR"] = old
+
+
 @pytest.fixture
 def ros_env(tmp_path):
     """Environment for child ROS processes: random ROS_DOMAIN_ID, localhost-only discovery,

@@ -105,6 +105,34 @@ def test_pulse_service_matches_offline_design_and_does_not_block(procs, monitor,
     assert server.poll() is None
 
 
+def test_pulse_request_with_vertices_file_equals_offline_design(procs, ros_env, tmp_path):
+    """`ilc pulse request --vertices FILE` sends the preset with its own vertices; the live
+    service's answer equals the offline design of the same polytope."""
+    import numpy as np
+
+    from ilc_core.pulse.request import PulseRequest, design_pulse
+    from ilc_nodes.graph import node_command, ros_args
+    from sim_plants.inkjet.channel import vertex_models, vertices
+
+    deltas = 0.5 * vertices()  # a smaller polytope than the preset's
+    np.savetxt(tmp_path / "v.csv", deltas, delimiter=",")
+    procs.start(node_command("pulse_server") + ros_args(params={"cache": False}), stdout=subprocess.DEVNULL)
+    p = subprocess.run([sys.executable, "-m", "ilc_nodes.cli.main", "pulse", "request", "--method", "fir",
+                        "--vertices", str(tmp_path / "v.csv"), "--timeout", "90", "--json"],
+                       env=ros_env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    got = json.loads(p.stdout)
+    vnum, vden = vertex_models(deltas)
+    ref = design_pulse(PulseRequest(method="fir", plant_preset="khalate2012", vertex_numerators=vnum.tolist(),
+                                    vertex_denominators=vden.tolist()), cache=False)
+    assert got["success"] and ref["success"], got["message"]
+    preset = design_pulse(PulseRequest(method="fir", plant_preset="khalate2012"), cache=False)
+    assert got["gamma_upper"] < preset["gamma_upper"]  # the request's vertices were used, not the preset's
+    assert got["vertex_costs"] == pytest.approx(ref["vertex_costs"], rel=1e-6)
+    assert got["gamma_upper"] == pytest.approx(ref["gamma_upper"], rel=1e-6)
+    assert got["waveform"] == pytest.approx(ref["waveform"], rel=1e-6, abs=1e-9)
+
+
 def test_inkjet_channel_starts_from_designed_pulse_and_learns_as_offline(ros_env, tmp_path):
     """The inkjet channel node takes trial 0's input from the live design_pulse service (fir,
     voltage limit = its 400 V input limit), the norm-optimal learner learns from it; every

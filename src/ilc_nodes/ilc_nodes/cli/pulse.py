@@ -82,7 +82,8 @@ def read_vertices(path) -> np.ndarray:
     return data
 
 
-def _reference(path):
+def read_reference(path):
+    """A y_ref file (load_reference); CommandError naming the problem."""
     from sim_plants.plant import load_reference
 
     try:
@@ -98,7 +99,7 @@ def build_request(args):
     req = PulseRequest(method=args.method, plant_preset=args.preset, reference_order=args.reference_order,
                        pulse_length=args.pulse_length, voltage_limit=args.voltage_limit)
     if args.reference:
-        req.reference = _reference(args.reference).tolist()
+        req.reference = read_reference(args.reference).tolist()
     if args.vertices:
         from sim_plants.inkjet.channel import vertex_models
 

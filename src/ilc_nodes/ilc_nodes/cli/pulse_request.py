@@ -36,24 +36,16 @@ def build_request(args):
     vertices = _get(args, "vertices", default=None)
     if vertices:
         from ilc_nodes.cli.pulse import read_vertices
-        from sim_plants.inkjet.channel import transfer_function, vertex_models
+        from sim_plants.inkjet.channel import vertex_models
 
         vnum, vden = vertex_models(read_vertices(vertices))
-        num, den = transfer_function()
-        if not req.numerator:  # the vertex rows have the preset's widths
-            req.numerator, req.denominator = num.tolist(), den.tolist()
-            req.plant_preset = ""
-            req.sample_time = req.sample_time or 0.25e-6
         req.vertex_count = vnum.shape[0]
         req.vertex_numerators, req.vertex_denominators = vnum.ravel().tolist(), vden.ravel().tolist()
     ref = _get(args, "reference", default=None)
     if ref:
-        from sim_plants.plant import load_reference
+        from ilc_nodes.cli.pulse import read_reference
 
-        try:
-            req.reference = load_reference(ref).tolist()
-        except (OSError, ValueError) as exc:
-            raise CommandError(f"cannot read --reference {ref}: {exc}") from exc
+        req.reference = read_reference(ref).tolist()
     return req
 
 

@@ -1,7 +1,8 @@
 """Shared SDP plumbing: solve with Clarabel (SCS as fallback), report status and time.
 
 Strict LMIs M > 0 are imposed as M >= eps I in scaled design units (extraction A9); every result is
-verified a posteriori by Lyapunov costs (design.py), so an inaccurate solve cannot pass unnoticed.
+checked a posteriori (design.py): its own LMIs at the solver's point (lmi_residual) and its Lyapunov
+costs on the grid, so an inaccurate solve cannot pass unnoticed.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ samples apart, so the channel is driven by the train sum_j u(k - j P). The chann
 meniscus velocity of the train is the superposition of single-pulse responses: drop j sees its own
 response plus the residual oscillation left by the drops before it. The velocity at ejection of drop j
 is taken at k = j P + k_e, with k_e the sample of the peak of y_ref (the designed ejection instant;
-k_e = 42, 10.5 us for the surrogate reference). A pulse whose residual oscillation has died out before
+k_e = 41, 10.25 us for the surrogate reference). A pulse whose residual oscillation has died out before
 the next drop gives the same ejection velocity at every f; the spread of the ejection velocities over a
 sweep of f (and over the drops of each train) measures how far it is from that. The paper gives no
 drop-velocity numbers (extraction 0, item 5), so nothing here is compared with the source.
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
-from sim_plants.inkjet.channel import PARAMS, SAMPLE_TIME
+from sim_plants.inkjet.channel import PARAMS, SAMPLE_TIME, transfer_function
 
 
 @dataclass(frozen=True)
@@ -91,8 +91,6 @@ def compare(pulses: dict, deltas, frequencies, eject: int, drops: int | None = N
     ``worst_spread`` / ``worst_relative_spread`` are the largest over the models. The absolute spread is the
     figure for pulses that track the same y_ref; the relative one is invariant to scaling the pulse.
     """
-    from sim_plants.inkjet.channel import transfer_function
-
     out = {}
     for name, pulse in pulses.items():
         models = []

@@ -114,6 +114,13 @@ def load_reference(path) -> np.ndarray:
     return as_trial_vector(f"reference from {path}", data)
 
 
+def check_options(what: str, options: dict, known) -> None:
+    """LawError naming the option keys of ``options`` that are not in ``known`` (``what``: plant [law])."""
+    unknown = set(options) - set(known)
+    if unknown:
+        raise LawError(f"unknown {what} option(s) {sorted(unknown)}; known: {sorted(known)}")
+
+
 def number_option(options: dict, key: str, default, pop: bool = False) -> float:
     """Law option ``key`` as a float (``default`` when absent); LawError naming the key otherwise."""
     value = options.pop(key, default) if pop else options.get(key, default)

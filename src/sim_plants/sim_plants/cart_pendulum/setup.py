@@ -19,7 +19,7 @@ from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear import CasadiLiftedModel
 from sim_plants.cart_pendulum import model as cp
 from sim_plants.msd.perturb import relative_error
-from sim_plants.plant import Plant, PlantSetup, number_option
+from sim_plants.plant import Plant, PlantSetup, check_options, number_option
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
 OPTIONS = {"m_final", "gamma"}  # --option KEY=VALUE accepted by make_law
@@ -95,9 +95,7 @@ class CartPendulumSetup(PlantSetup):
     def make_law(self, law, reference, options=None) -> Law:
         self.check_law(law)
         options = options or {}
-        unknown = set(options) - OPTIONS
-        if unknown:
-            raise LawError(f"unknown cart-pendulum option(s) {sorted(unknown)}; known: {sorted(OPTIONS)}")
+        check_options("cart-pendulum", options, OPTIONS)
         if law == "feedback":
             return NoLearningLaw(reference)
         if law in ("ililc", "stable-inversion"):

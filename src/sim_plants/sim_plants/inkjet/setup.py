@@ -17,12 +17,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import lfilter
 
-from ilc_core.law import Law, LawError
+from ilc_core.law import Law
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.norm_optimal import NormOptimalLaw
 from ilc_core.lifted.model import LiftedLTI
 from sim_plants.inkjet.channel import PARAMS, SAMPLE_TIME, transfer_function, vertices
-from sim_plants.plant import Plant, PlantSetup, number_option
+from sim_plants.plant import Plant, PlantSetup, check_options, number_option
 
 SETUP = PARAMS["setup"]
 
@@ -75,9 +75,7 @@ class InkjetSetup(PlantSetup):
         self.check_law(law)
         options = dict(options or {})
         known = set(SETUP["laws"]) if law == "norm-optimal" else set()
-        unknown = set(options) - known
-        if unknown:
-            raise LawError(f"unknown inkjet {law} option(s) {sorted(unknown)}; known: {sorted(known)}")
+        check_options(f"inkjet {law}", options, known)
         if law == "none":
             return NoLearningLaw(reference)
         num, den = transfer_function()

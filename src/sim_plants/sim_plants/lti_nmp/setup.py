@@ -9,7 +9,7 @@ import numpy as np
 import yaml
 
 from ilc_core.inversion import LtiStableInverse
-from ilc_core.law import Law, LawError
+from ilc_core.law import Law
 from ilc_core.laws.gradient import GradientLaw
 from ilc_core.laws.ililc import IlilcLaw
 from ilc_core.laws.newton import NewtonLaw
@@ -18,7 +18,7 @@ from ilc_core.laws.prior_art import PriorArtLaw
 from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear import Lifting, LinearLiftedMap
 from sim_plants.cart_pendulum.setup import rest_to_rest
-from sim_plants.plant import Plant, PlantSetup, number_option
+from sim_plants.plant import Plant, PlantSetup, check_options, number_option
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
 OPTIONS = {"gain_factor", "gamma1", "gamma0", "gamma"}  # --option KEY=VALUE accepted by make_law
@@ -76,9 +76,7 @@ class LtiNmpSetup(PlantSetup):
     def make_law(self, law, reference, options=None) -> Law:
         self.check_law(law)
         options = options or {}
-        unknown = set(options) - OPTIONS
-        if unknown:
-            raise LawError(f"unknown lti-nmp option(s) {sorted(unknown)}; known: {sorted(OPTIONS)}")
+        check_options("lti-nmp", options, OPTIONS)
         n = len(reference)
         if law == "feedback":
             return NoLearningLaw(reference)

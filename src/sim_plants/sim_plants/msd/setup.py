@@ -8,14 +8,14 @@ import pathlib
 import numpy as np
 import yaml
 
-from ilc_core.law import Law, LawError
+from ilc_core.law import Law
 from ilc_core.laws.gradient import GradientLaw
 from ilc_core.laws.newton import NewtonLaw
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.nonlinear import CasadiLiftedModel
 from sim_plants.msd import model as msd
 from sim_plants.msd.perturb import relative_error
-from sim_plants.plant import Plant, PlantSetup, number_option
+from sim_plants.plant import Plant, PlantSetup, check_options, number_option
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
 OPTIONS = {"gamma", "track_condition", "solver"}  # --option KEY=VALUE accepted by make_law
@@ -63,9 +63,7 @@ class MsdSetup(PlantSetup):
     def make_law(self, law, reference, options=None) -> Law:
         self.check_law(law)
         options = options or {}
-        unknown = set(options) - OPTIONS
-        if unknown:
-            raise LawError(f"unknown msd option(s) {sorted(unknown)}; known: {sorted(OPTIONS)}")
+        check_options("msd", options, OPTIONS)
         if law == "feedback":
             return NoLearningLaw(reference)
         model = self.control_model(len(reference))

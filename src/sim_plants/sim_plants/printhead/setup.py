@@ -27,7 +27,7 @@ from ilc_core.laws.newton import NewtonLaw
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear.lifting import Lifting
-from sim_plants.plant import Plant, PlantSetup, number_option
+from sim_plants.plant import Plant, PlantSetup, check_options, number_option
 from sim_plants.printhead.models import PARAMS, TruthLoop, control_model
 from sim_plants.printhead.multirate import MultirateLaw
 from sim_plants.printhead.rates import downsample
@@ -78,9 +78,7 @@ class PrintheadSetup(PlantSetup):
     def make_law(self, law, reference, options=None) -> Law:
         self.check_law(law)
         opts = dict(options or {})
-        unknown = set(opts) - _OPTIONS
-        if unknown:
-            raise LawError(f"unknown printhead option(s) {sorted(unknown)}; known: {sorted(_OPTIONS)}")
+        check_options("printhead", opts, _OPTIONS)
         reference = np.asarray(reference, dtype=np.float64)
         r_slow = downsample(reference, RATIO)
         return MultirateLaw(reference, self._control_law(law, r_slow, opts), RATIO)

@@ -38,14 +38,14 @@ def era(y, order: int, hankel_size: int | None = None) -> Realisation:
         raise ValueError(f"{y.size} samples are too few for an order-{order} realisation")
     idx = np.arange(size)[:, None] + np.arange(size)[None, :]
     H0, H1 = y[idx + 1], y[idx + 2]
-    U, s, Vt = np.linalg.svd(H0)
-    if s[order - 1] <= s[0] * 1e-14:
+    U, singular_values, Vt = np.linalg.svd(H0)
+    if singular_values[order - 1] <= singular_values[0] * 1e-14:
         raise ValueError(f"the reference has numerical rank below {order}; lower the reference order")
-    U, s, Vt = U[:, :order], s[:order], Vt[:order]
+    U, s, Vt = U[:, :order], singular_values[:order], Vt[:order]
     root = np.sqrt(s)
     A = (U.T @ H1 @ Vt.T) / root[:, None] / root[None, :]
     B = root * Vt[:, 0]
     C = U[0, :] * root
     fit = pulse_response(A, B, C, y.size)
     err = float(np.linalg.norm(y - fit) / np.linalg.norm(y))
-    return Realisation(A, B, C, err, np.linalg.svd(H0, compute_uv=False))
+    return Realisation(A, B, C, err, singular_values)

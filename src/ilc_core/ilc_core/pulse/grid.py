@@ -65,15 +65,18 @@ def _masked_box(coords_v: np.ndarray, points: int) -> np.ndarray:
     box = np.column_stack([gx.ravel(), gy.ravel()])
     tri = Delaunay(coords_v)
     inside = tri.find_simplex(box, tol=1e-12) >= 0
-    hull = ConvexHull(coords_v)
-    t = np.linspace(0.0, 1.0, points)[1:-1, None]
-    edges = [coords_v[a] + t * (coords_v[b] - coords_v[a]) for a, b in hull.simplices]
-    return np.vstack([box[inside], *edges])
+    edges = _edge_points(coords_v, ConvexHull(coords_v).simplices, points)
+    return np.vstack([box[inside], edges])
 
 
 def _dirichlet(coords_v: np.ndarray, points: int, seed: int) -> np.ndarray:
     v = len(coords_v)
-    t = np.linspace(0.0, 1.0, points)[1:-1, None]
-    edges = [coords_v[a] + t * (coords_v[b] - coords_v[a]) for a in range(v) for b in range(a + 1, v)]
+    edges = _edge_points(coords_v, [(a, b) for a in range(v) for b in range(a + 1, v)], points)
     alpha = np.random.default_rng(seed).dirichlet(np.ones(v), size=points * points // 2)
-    return np.vstack([*edges, alpha @ coords_v])
+    return np.vstack([edges, alpha @ coords_v])
+
+
+def _edge_points(coords_v: np.ndarray, pairs, points: int) -> np.ndarray:
+    """``points`` - 2 interior samples on the segment between each vertex pair (a, b)."""
+    t = np.linspace(0.0, 1.0, points)[1:-1, None]
+    return np.vstack([coords_v[a] + t * (coords_v[b] - coords_v[a]) for a, b in pairs])

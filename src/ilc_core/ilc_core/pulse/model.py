@@ -68,7 +68,7 @@ class DesignModel:
     ref_norm_sq: float  # ||H_ref||_2^2 [(m/s)^2]
     T: np.ndarray       # plant balancing: x_canonical = T x_design
     T_inv: np.ndarray
-    realisation: Callable = None  # (num, den) batch -> (A, B, C); None = observer_canonical
+    realisation: Callable = observer_canonical  # (num, den) batch -> (A, B, C)
 
     @property
     def input_scale(self) -> float:
@@ -82,7 +82,7 @@ class DesignModel:
 
     def plants(self, num: np.ndarray, den: np.ndarray):
         """Design-coordinate (A_S, B_S) of a batch of TFs (G, m+1) with this model's transform."""
-        A, B, _ = (self.realisation or observer_canonical)(num, den)
+        A, B, _ = self.realisation(num, den)
         return self.T_inv @ A @ self.T, (B * self.kappa) @ self.T_inv.T
 
     def augmented(self, A_S: np.ndarray, B_S: np.ndarray):

@@ -1,4 +1,5 @@
-"""Shared SDP plumbing: solve with Clarabel (SCS as fallback), report status and time.
+"""Shared SDP plumbing: solve with the package's interior-point method (ipm.py) where the problem is
+an LMI problem, else or on its failure with Clarabel (SCS as last fallback); report status and time.
 
 Strict LMIs M > 0 are imposed as M >= eps I in scaled design units (extraction A9); every result is
 checked a posteriori (design.py): its own LMIs at the solver's point (lmi_residual) and its Lyapunov
@@ -12,6 +13,8 @@ from dataclasses import dataclass, field
 
 import cvxpy as cp
 import numpy as np
+
+from ilc_core.pulse import ipm
 
 EPS = 1e-9
 ACCEPTED = ("optimal", "optimal_inaccurate")
@@ -73,10 +76,13 @@ def lmi_residual(constraints) -> float:
 
 
 def solve(problem: cp.Problem, what: str) -> tuple[str, str, float]:
-    """Solve with Clarabel, then Clarabel at a 1e-3 gap, then SCS; return (status, solver, seconds).
+    """Solve with ipm.py, then Clarabel, Clarabel at a 1e-3 gap, then SCS; return (status, solver, seconds).
 
     A status from a fallback attempt is suffixed with it, e.g. "optimal (gap 1e-3)"."""
     t0 = time.perf_counter()
+    status = _solve_ipm(problem)
+    if status is not None:
+        return status, "IPM", time.perf_counter() - t0
     status, solver = "not solved", ""
     attempts = (("CLARABEL", CLARABEL_OPTIONS, ""), ("CLARABEL", CLARABEL_RELAXED, " (gap 1e-3)"),
                 ("SCS", SCS_OPTIONS, " (SCS fallback)"))
@@ -94,3 +100,19 @@ def solve(problem: cp.Problem, what: str) -> tuple[str, str, float]:
         kind = "infeasible" if status and "infeasible" in status else "failed"
         raise SolveError(f"{what} SDP {kind} (status {status!r} with {solver})", status)
     return status, solver, seconds
+
+
+def _solve_ipm(problem: cp.Problem) -> str | None:
+    """ipm.solve on cvxpy's SCS-layout data of an LMI problem (nonnegative and PSD cones only); the
+    solution is unpacked into the problem's variables. None when it does not apply or does not converge."""
+    data, chain, inverse = problem.get_problem_data(cp.SCS)
+    dims = data["dims"]
+    if dims.zero or dims.soc or dims.exp or dims.p3d or dims.pnd or not dims.psd:
+        return None
+    result = ipm.solve(data["A"], data["b"], data["c"], dims.nonneg, dims.psd)
+    if not result.converged:
+        return None
+    info = {"status_val": 1, "solve_time": 1e3 * result.seconds, "setup_time": 0.0, "iter": result.iterations,
+            "pobj": float(data["c"] @ result.x)}
+    problem.unpack_results({"x": result.x, "y": result.z, "s": result.s, "info": info}, chain, inverse)
+    return result.status

@@ -1,7 +1,8 @@
 """Speed figures of robust pulse design (issue 5): prints one JSON object.
 
 * design.<method>: end-to-end seconds of one design (no cache) for the khalate2012 preset with the order-8
-  surrogate reference (n = 12), the SDP solver's own seconds, the bounds and the solver status
+  surrogate reference (n = 12), the SDP solver's own seconds, the bounds, the solver status and which solver
+  answered (IPM = ilc_core.pulse.ipm; CLARABEL when it fell back)
 * grid_eval_s:  worst-case evaluation of one rational filter on the 101 x 101 masked grid (6831 models),
   filter Gramians (generator_costs) plus the exact cost of its 800-sample waveform (waveform_costs)
 * cache_hit_ms: median of 20 identical cached requests (in-process; a new process adds the imports)
@@ -30,6 +31,7 @@ def design(method: str) -> tuple[dict, dict]:
     wall = time.perf_counter() - t0
     return r, {"seconds": wall, "solver_seconds": r["solve_seconds"], "gamma_upper": r["gamma_upper"],
                "gamma_lower": r["gamma_lower"], "nominal_cost": r["nominal_cost"], "status": r["solver_status"],
+               "solver": r["details"]["solver"],
                "max_abs_u": float(np.max(np.abs(r["waveform"])))}
 
 

@@ -18,12 +18,12 @@ from ilc_core.pulse import ipm
 
 EPS = 1e-9
 ACCEPTED = ("optimal", "optimal_inaccurate")
-# faer: multi-threaded supernodal LDL, 4x faster than qdldl on the dense PSD-cone blocks that dominate
-# the time (one (4n+1)(4n+2)/2 = 1225-dim cone per vertex for n = 12; ~2.4 s per interior-point iteration
-# for Theorem 2 on 2 loaded cores). Tolerances 1e-6: at 1e-7/1e-8 the gap stalls near 1e-7 and Clarabel
-# stops with AlmostSolved ("optimal_inaccurate"); at 1e-5 it stops two iterations early with primal and
-# dual objectives agreeing but both still 1 % above the optimum (Lemma 1). The paper's LMI Lab runs at
-# ~1e-2; the a-posteriori check guards the result.
+# Clarabel (the fallback of ipm.py) with faer: multi-threaded supernodal LDL, 4x faster than qdldl on the
+# dense PSD-cone blocks that dominate the time (one (4n+1)(4n+2)/2 = 1225-dim cone per vertex for n = 12;
+# ~2.4 s per interior-point iteration for Theorem 2 on 2 loaded cores). Tolerances 1e-6: at 1e-7/1e-8 the
+# gap stalls near 1e-7 and Clarabel stops with AlmostSolved ("optimal_inaccurate"); at 1e-5 it stops two
+# iterations early with primal and dual objectives agreeing but both still 1 % above the optimum (Lemma 1).
+# The paper's LMI Lab runs at ~1e-2; the a-posteriori check guards the result.
 CLARABEL_OPTIONS = {"direct_solve_method": "faer", "tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6}
 # Second attempt when Clarabel fails at full accuracy (Theorem 1 at n = 12 ends in NumericalError near
 # the optimum while Q - Z turns ill-conditioned): a 1e-3 gap, close to the paper's LMI Lab accuracy

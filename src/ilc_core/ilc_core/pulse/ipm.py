@@ -33,9 +33,9 @@ TOL_GAP = 2e-4           # duality gap relative to the objective, |p - d| / max(
 TOL_FEAS = 1e-6          # relative primal and dual residuals
 MAX_ITER = 50
 START = 3.0              # X0 = Z0 = START * I for the scaled design problems
-# The four PSD blocks' Schur matrices are formed in two threads with single-threaded BLAS: on 2 cores this
-# is 1.6x faster than one thread with two BLAS threads (the products are memory-bound 49 x 49 batches).
-_POOL = ThreadPoolExecutor(2)
+# The PSD blocks' Schur matrices are formed in two threads (a pool per solve) with single-threaded BLAS:
+# on 2 cores this is faster than one thread with two BLAS threads (the products are memory-bound batches).
+THREADS = 2
 REGULARISATION = 1e-13   # relative diagonal shift of M for the Cholesky factor (refinement undoes it)
 
 
@@ -100,7 +100,8 @@ class _SchurSystem:
     diagonal blocks D_k, the rest (shared) the corner E, coupled by B_k. Factorisation D_k = L_k L_k',
     E - sum_k B_k' D_k^-1 B_k = L_S L_S' (the dense Cholesky of M when nothing is private)."""
 
-    def __init__(self, blocks: list, A_lp: sp.csc_matrix, m: int):
+    def __init__(self, blocks: list, A_lp: sp.csc_matrix, m: int, pool: ThreadPoolExecutor | None = None):
+        self._map = pool.map if pool is not None else map
         owner = np.full(m, -1)                 # PSD block of a private variable, -1: shared
         count = np.zeros(m, dtype=int)
         for k, blk in enumerate(blocks):
@@ -140,7 +141,7 @@ class _SchurSystem:
     def assemble(self, Ws: list, lp_weights: np.ndarray, regularisation: float) -> None:
         for part in [self.E, *self.D, *self.B]:
             part.fill(0.0)
-        schur = list(_POOL.map(lambda bw: bw[0].schur(bw[1]), zip(self.blocks, Ws)))
+        schur = list(self._map(lambda bw: bw[0].schur(bw[1]), zip(self.blocks, Ws)))
         for Mk, pos, D, B in zip(schur, self.shared_pos, self.D, self.B):
             p = D.shape[0]
             D += Mk[:p, :p]
@@ -156,7 +157,7 @@ class _SchurSystem:
             F = sla.solve_triangular(L, B, lower=True, check_finite=False)
             return L, F, F.T @ F
 
-        parts = list(_POOL.map(eliminate, zip(self.D, self.B)))
+        parts = list(self._map(eliminate, zip(self.D, self.B)))
         self.L, self.F = [p[0] for p in parts], [p[1] for p in parts]
         S = self.E - sum((p[2] for p in parts), np.zeros_like(self.E))
         S[np.diag_indices_from(S)] += shift
@@ -233,11 +234,11 @@ def _lyapunov(d: np.ndarray, R: np.ndarray) -> np.ndarray:
 def solve(A, b: np.ndarray, c: np.ndarray, nonneg: int, psd: list[int], max_iter: int = MAX_ITER,
           start: float = START, verbose: bool = False) -> IPMResult:
     """Solve the problem; never raises for numerical trouble (the status says "failed: ...")."""
-    with threadpool_limits(1, user_api="blas"):
-        return _solve(sp.csr_matrix(A), b, c, nonneg, psd, max_iter, start, verbose)
+    with threadpool_limits(1, user_api="blas"), ThreadPoolExecutor(THREADS) as pool:
+        return _solve(sp.csr_matrix(A), b, c, nonneg, psd, max_iter, start, verbose, pool)
 
 
-def _solve(A, b, c, nonneg, psd, max_iter, start, verbose) -> IPMResult:
+def _solve(A, b, c, nonneg, psd, max_iter, start, verbose, pool) -> IPMResult:
     t0 = time.perf_counter()
     AT = A.T.tocsr()
     m = A.shape[1]
@@ -250,7 +251,7 @@ def _solve(A, b, c, nonneg, psd, max_iter, start, verbose) -> IPMResult:
     if row != A.shape[0]:
         raise ValueError(f"cone sizes cover {row} rows, A has {A.shape[0]}")
     degree = nonneg + sum(psd)
-    system = _SchurSystem(blocks, A_lp, m)
+    system = _SchurSystem(blocks, A_lp, m, pool)
     x = np.zeros(m)
     s, z = np.empty(row), np.empty(row)
     s[lp] = z[lp] = start

@@ -70,12 +70,12 @@ class _PSDBlock:
         self.cols = cols
         coo = self.A_k[:, cols].tocoo()
         a, b, x = self.i[coo.row], self.j[coo.row], coo.data / self.w[coo.row]
-        self.Bt = np.zeros((n, n, m_k))          # Bt[r, c, j] = B_j[r, c], B_j = mat(column j of A_k)
-        self.Bt[a, b, coo.col] = self.Bt[b, a, coo.col] = x
-        off = a != b
-        self.B_flat = sp.csr_matrix(                                    # row j: B_j flattened
-            (np.concatenate([x, x[off]]), (np.concatenate([coo.col, coo.col[off]]),
-                                           np.concatenate([a * n + b, (b * n + a)[off]]))), shape=(m_k, n * n))
+        off = a != b                              # entries of B_j = mat(column j of A_k), both triangles
+        r, c, j, x = (np.concatenate([a, b[off]]), np.concatenate([b, a[off]]),
+                      np.concatenate([coo.col, coo.col[off]]), np.concatenate([x, x[off]]))
+        self.Bt = np.zeros((n, n, m_k))           # Bt[r, c, j] = B_j[r, c]
+        self.Bt[r, c, j] = x
+        self.B_flat = sp.csr_matrix((x, (j, r * n + c)), shape=(m_k, n * n))   # row j: B_j flattened
         self._Yt, self._Ct = np.empty((n, n, m_k)), np.empty((n, n * m_k))
 
     def mat(self, v: np.ndarray) -> np.ndarray:
@@ -194,15 +194,14 @@ class _SchurSystem:
 def _lp_pairs(A_lp: sp.csc_matrix):
     """All (u, v, r, A[r, u] A[r, v]) over the LP rows r: the pattern of A_lp' diag(w) A_lp."""
     rows = A_lp.tocsr()
-    out = [[], [], [], []]
-    for r in range(rows.shape[0]):
-        idx, val = rows.indices[rows.indptr[r]:rows.indptr[r + 1]], rows.data[rows.indptr[r]:rows.indptr[r + 1]]
-        uu, vv = np.meshgrid(np.arange(idx.size), np.arange(idx.size), indexing="ij")
-        out[0].append(idx[uu.ravel()])
-        out[1].append(idx[vv.ravel()])
-        out[2].append(np.full(uu.size, r))
-        out[3].append(val[uu.ravel()] * val[vv.ravel()])
-    return tuple(np.concatenate(o) if o else np.zeros(0, dtype=int if i < 3 else float) for i, o in enumerate(out))
+    u, v, r, coef = [np.zeros(0, dtype=int)], [np.zeros(0, dtype=int)], [np.zeros(0, dtype=int)], [np.zeros(0)]
+    for k in range(rows.shape[0]):
+        idx, val = rows.indices[rows.indptr[k]:rows.indptr[k + 1]], rows.data[rows.indptr[k]:rows.indptr[k + 1]]
+        u.append(np.repeat(idx, idx.size))
+        v.append(np.tile(idx, idx.size))
+        r.append(np.full(idx.size ** 2, k))
+        coef.append(np.outer(val, val).ravel())
+    return tuple(np.concatenate(part) for part in (u, v, r, coef))
 
 
 def _nt_scaling(X: np.ndarray, Z: np.ndarray):
@@ -231,14 +230,13 @@ def _lyapunov(d: np.ndarray, R: np.ndarray) -> np.ndarray:
     return 2 * R / (d[:, None] + d[None, :])
 
 
-def solve(A, b: np.ndarray, c: np.ndarray, nonneg: int, psd: list[int], max_iter: int = MAX_ITER,
-          start: float = START, verbose: bool = False) -> IPMResult:
+def solve(A, b: np.ndarray, c: np.ndarray, nonneg: int, psd: list[int]) -> IPMResult:
     """Solve the problem; never raises for numerical trouble (the status says "failed: ...")."""
     with threadpool_limits(1, user_api="blas"), ThreadPoolExecutor(THREADS) as pool:
-        return _solve(sp.csr_matrix(A), b, c, nonneg, psd, max_iter, start, verbose, pool)
+        return _solve(sp.csr_matrix(A), b, c, nonneg, psd, pool)
 
 
-def _solve(A, b, c, nonneg, psd, max_iter, start, verbose, pool) -> IPMResult:
+def _solve(A, b, c, nonneg, psd, pool) -> IPMResult:
     t0 = time.perf_counter()
     AT = A.T.tocsr()
     m = A.shape[1]
@@ -254,28 +252,25 @@ def _solve(A, b, c, nonneg, psd, max_iter, start, verbose, pool) -> IPMResult:
     system = _SchurSystem(blocks, A_lp, m, pool)
     x = np.zeros(m)
     s, z = np.empty(row), np.empty(row)
-    s[lp] = z[lp] = start
+    s[lp] = z[lp] = START
     for blk in blocks:
-        s[blk.rows] = z[blk.rows] = blk.vec(start * np.eye(blk.n))
+        s[blk.rows] = z[blk.rows] = blk.vec(START * np.eye(blk.n))
     norm_b, norm_c = np.linalg.norm(b), np.linalg.norm(c)
     best, stalled = np.inf, 0
-    status, gap = "failed", np.inf
-    for it in range(max_iter + 1):
+    for it in range(MAX_ITER + 1):
         r_dual = -c - AT @ z            # A'z + c = 0
         r_primal = b - s - A @ x        # s = b - A x
         mu = float(z @ s) / degree
         p_obj, d_obj = float(c @ x), float(-b @ z)
         gap = abs(p_obj - d_obj) / max(abs(p_obj), abs(d_obj), 1e-9)
         infeas = max(np.linalg.norm(r_primal) / (1 + norm_b), np.linalg.norm(r_dual) / (1 + norm_c))
-        if verbose:
-            print(f"{it:2d} {p_obj:.9e} {d_obj:.9e} gap {gap:.1e} infeas {infeas:.1e} mu {mu:.1e}")
         if gap < TOL_GAP and infeas < TOL_FEAS:
             status = "optimal"
             break
         progress = max(abs(p_obj - d_obj) / (1 + abs(p_obj) + abs(d_obj)), infeas)  # SDPT3's measure
         stalled = stalled + 1 if progress > 0.9 * best else 0
         best = min(best, progress)
-        if stalled >= 3 or it == max_iter:
+        if stalled >= 3 or it == MAX_ITER:
             why = "stalled" if stalled >= 3 else "iteration limit"
             status = f"failed: {why} at gap {gap:.1e}, residual {infeas:.1e}"
             break

@@ -105,6 +105,8 @@ def solve(problem: cp.Problem, what: str) -> tuple[str, str, float]:
 def _solve_ipm(problem: cp.Problem) -> str | None:
     """ipm.solve on cvxpy's SCS-layout data of an LMI problem (nonnegative and PSD cones only); the
     solution is unpacked into the problem's variables. None when it does not apply or does not converge."""
+    if not any(isinstance(c, cp.constraints.PSD) for c in problem.constraints):
+        return None  # e.g. the FIR minimax (second-order cones): not compiled for nothing
     data, chain, inverse = problem.get_problem_data(cp.SCS)
     dims = data["dims"]
     if dims.zero or dims.soc or dims.exp or dims.p3d or dims.pnd or not dims.psd:

@@ -2,10 +2,19 @@
 # Every target bootstraps what is missing and skips what is done.
 SHELL := /bin/bash
 ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
-VENV := $(ROOT)/.venv
+# ROS 2 distribution: jazzy (default, LTS to May 2029) or kilted (end of life 2026-12-31).
+# Each has its own venv and colcon trees: `make test ROS_DISTRO=kilted` never touches Jazzy's.
+ROS_DISTRO ?= jazzy
+ifeq ($(filter $(ROS_DISTRO),jazzy kilted),)
+$(error ROS_DISTRO=$(ROS_DISTRO) is not supported; use jazzy (default) or kilted)
+endif
+export ROS_DISTRO
+VENV := $(ROOT)/.venv/$(ROS_DISTRO)
+WS := $(ROOT)/ros2_ws/$(ROS_DISTRO)
 ENV := source $(ROOT)/tools/env.sh
+REQUIREMENTS := $(ROOT)/requirements/$(ROS_DISTRO).txt $(ROOT)/requirements/common.txt
 STAMP_VENV := $(VENV)/.ilc-requirements.sha256
-STAMP_BUILD := $(ROOT)/ros2_ws/install/.ilc-build-stamp
+STAMP_BUILD := $(WS)/install/.ilc-build-stamp
 SOURCES := $(shell find $(ROOT)/src -name '*.msg' -o -name '*.srv' -o -name 'CMakeLists.txt' -o -name 'package.xml' -o -name 'setup.py' -o -name 'setup.cfg' -o -name '*.yaml' -o -name '*.json' | grep -v '/__pycache__/')
 PYTEST_ARGS ?=
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
@@ -13,18 +22,18 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 .PHONY: bootstrap build demo test lint bench clean help
 
 help:
-	@echo "make demo | make test | make bench | make lint | make build | make bootstrap | make clean"
+	@echo "make demo | make test | make bench | make lint | make build | make bootstrap | make clean  [ROS_DISTRO=jazzy|kilted]"
 
 bootstrap: $(STAMP_VENV)
-$(STAMP_VENV): $(ROOT)/requirements.txt $(ROOT)/tools/bootstrap_venv.sh $(ROOT)/tools/fix_cmake_exports.py
+$(STAMP_VENV): $(REQUIREMENTS) $(ROOT)/tools/bootstrap_venv.sh $(ROOT)/tools/fix_cmake_exports.py
 	$(ROOT)/tools/bootstrap_venv.sh
 
 # --symlink-install: Python sources are linked, so edits under src/ need no rebuild;
 # a rebuild happens when an interface, package manifest or data file changes.
 build: $(STAMP_BUILD)
 $(STAMP_BUILD): $(STAMP_VENV) $(SOURCES)
-	$(ENV) && cd $(ROOT)/ros2_ws && colcon --log-base log build --symlink-install \
-	  --event-handlers console_direct- --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE=$(VENV)/bin/python
+	$(ENV) && cd $(ROOT)/ros2_ws && colcon --log-base $(WS)/log build --symlink-install \
+	  --build-base $(WS)/build --install-base $(WS)/install --event-handlers console_direct- --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE=$(VENV)/bin/python
 	touch $@
 
 demo: build
@@ -40,4 +49,4 @@ bench: build
 	$(ENV) && cd $(ROOT) && for b in bench/bench_*.py; do echo "== $$b"; python $$b || exit 1; done
 
 clean:
-	rm -rf $(ROOT)/ros2_ws/build $(ROOT)/ros2_ws/install $(ROOT)/ros2_ws/log
+	rm -rf $(WS)

@@ -31,7 +31,7 @@ def test_export_paths_are_rewritten_to_this_python_and_numpy(tmp_path):
 
 
 def test_the_project_venv_has_no_build_machine_paths_left():
-    venv = pathlib.Path(os.environ.get("ILC_VENV", ROOT / ".venv"))
+    venv = pathlib.Path(os.environ["ILC_VENV"])
     leftovers = [p for p in venv.glob("share/*/cmake/*Export.cmake") if "/opt/python/" in p.read_text()]
     assert not leftovers
 

@@ -51,13 +51,14 @@ def test_every_documented_executable_is_installed():
     assert named, "the docs name no `ros2 run` executables"
     for pkg, exe in named:
         assert exe in console_scripts(pkg), f"ros2 run {pkg} {exe} is documented but not in setup.py"
-        assert (ROOT / "ros2_ws" / "install" / pkg / "lib" / pkg / exe).exists(), f"{pkg}/{exe} not installed"
+        install = pathlib.Path(os.environ["ILC_WS"]) / "install"
+        assert (install / pkg / "lib" / pkg / exe).exists(), f"{pkg}/{exe} not installed in {install}"
 
 
 def test_packages_are_format_3_with_resource_markers():
-    for pkg in ("ilc_msgs", "ilc_core", "sim_plants", "ilc_nodes"):
+    for pkg in ("ilc_msgs", "ilc_core", "ilc_topics", "sim_plants", "ilc_nodes"):
         assert '<package format="3">' in (SRC / pkg / "package.xml").read_text()
-    for pkg in ("ilc_core", "sim_plants", "ilc_nodes"):
+    for pkg in ("ilc_core", "ilc_topics", "sim_plants", "ilc_nodes"):
         assert (SRC / pkg / "resource" / pkg).exists()
         assert f"$base/lib/{pkg}" in (SRC / pkg / "setup.cfg").read_text()
 

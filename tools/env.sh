@@ -1,8 +1,17 @@
 # Environment of ilc-ros: sourced by ./ilc, the Makefile recipes, the tests and CI.
 # Usage: . tools/env.sh   (from the repository root or with ILC_ROOT set)
+# ROS_DISTRO selects the ROS 2 distribution: jazzy (default, LTS) or kilted. Each has its own
+# venv (.venv/<distro>) and colcon trees (ros2_ws/<distro>/{build,install,log}), so switching
+# never mixes them.
 ILC_ROOT="${ILC_ROOT:-$(cd "$(dirname "${BASH_SOURCE[0]:-$0}")/.." && pwd)}"
-ILC_VENV="${ILC_VENV:-$ILC_ROOT/.venv}"
-export ILC_ROOT ILC_VENV
+case "${ROS_DISTRO:-jazzy}" in
+  jazzy|kilted) ROS_DISTRO="${ROS_DISTRO:-jazzy}" ;;
+  *) echo "ilc-ros: ROS_DISTRO=$ROS_DISTRO is not supported; set ROS_DISTRO=jazzy (default) or kilted" >&2
+     return 1 2>/dev/null || exit 1 ;;
+esac
+ILC_VENV="${ILC_VENV:-$ILC_ROOT/.venv/$ROS_DISTRO}"
+ILC_WS="${ILC_WS:-$ILC_ROOT/ros2_ws/$ROS_DISTRO}"
+export ILC_ROOT ILC_VENV ILC_WS ROS_DISTRO
 export VIRTUAL_ENV="$ILC_VENV"
 export PATH="$ILC_VENV/bin:$PATH"
 # The ROS wheels install their share/ and lib/ into the venv prefix.
@@ -13,8 +22,8 @@ export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export PYTHONUNBUFFERED=1
 # Workspace overlay (colcon's own setup script), once it has been built.
-if [ -f "$ILC_ROOT/ros2_ws/install/setup.sh" ]; then
+if [ -f "$ILC_WS/install/setup.sh" ]; then
   _ilc_nounset=$(set +o | grep nounset); set +u
-  COLCON_CURRENT_PREFIX="$ILC_ROOT/ros2_ws/install" . "$ILC_ROOT/ros2_ws/install/setup.sh"
+  COLCON_CURRENT_PREFIX="$ILC_WS/install" . "$ILC_WS/install/setup.sh"
   eval "$_ilc_nounset"; unset _ilc_nounset
 fi

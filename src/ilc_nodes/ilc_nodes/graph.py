@@ -28,9 +28,11 @@ NODES = {
 
 
 def install_prefix() -> pathlib.Path | None:
-    root = os.environ.get("ILC_ROOT")
-    candidates = [pathlib.Path(root) / "ros2_ws" / "install"] if root else []
-    candidates.append(pathlib.Path(__file__).resolve().parents[3] / "ros2_ws" / "install")
+    """The colcon install tree of the selected distribution (tools/env.sh sets ILC_WS)."""
+    ws = os.environ.get("ILC_WS")
+    candidates = [pathlib.Path(ws) / "install"] if ws else []
+    distro = os.environ.get("ROS_DISTRO", "jazzy")
+    candidates.append(pathlib.Path(__file__).resolve().parents[3] / "ros2_ws" / distro / "install")
     for c in candidates:
         if c.is_dir():
             return c

@@ -18,7 +18,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import serialize_message
 
 from ilc_nodes import bag as bagmod
-from sim_plants.nodes.validation import to_array
+from ilc_topics.validation import to_array
 
 
 def trial_msg(k: int, n: int = 50):

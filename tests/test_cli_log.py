@@ -12,7 +12,7 @@ import pytest
 from rclpy.serialization import serialize_message
 
 from ilc_nodes.bag import BagWriter
-from sim_plants.nodes.validation import to_array
+from ilc_topics.validation import to_array
 from sim_plants.registry import get_setup
 
 

@@ -62,8 +62,8 @@ def test_replay_republishes_a_log(ros_env, procs, monkeypatch, tmp_path):
     from ilc_msgs.msg import Trial
     from ilc_nodes.bag import BagWriter
     from ilc_nodes.monitor import Monitor
-    from sim_plants.nodes.plant_node import TRIAL_QOS
-    from sim_plants.nodes.validation import to_array
+    from ilc_topics.qos import TRIAL_QOS
+    from ilc_topics.validation import to_array
 
     w = BagWriter(tmp_path / "bag")
     cid = w.add_topic("/lag/trial", "ilc_msgs/msg/Trial")

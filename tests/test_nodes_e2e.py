@@ -36,7 +36,7 @@ def status_trials(monitor, topic) -> list[int]:
 
 def watch_status(monitor, ns):
     from ilc_msgs.msg import LearningStatus
-    from ilc_nodes.learner_node import STATUS_QOS
+    from ilc_topics.qos import STATUS_QOS
 
     return monitor.subscribe(f"{ns}/learning_status", LearningStatus, STATUS_QOS)
 
@@ -82,7 +82,7 @@ def test_printhead_ililc_through_ros_equals_offline(procs, monitor, tmp_path):
 
 def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path):
     from ilc_msgs.msg import Feedforward, Trial
-    from sim_plants.nodes.plant_node import FEEDFORWARD_SUB_QOS, TRIAL_QOS
+    from ilc_topics.qos import FEEDFORWARD_SUB_QOS, TRIAL_QOS
 
     ns = "/lag"
     state = str(tmp_path / "learner.npz")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ilc_nodes.graph import node_command, ros_args
-from sim_plants.nodes.validation import to_array
+from ilc_topics.validation import to_array
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(90)]
 
@@ -24,8 +24,7 @@ def test_learner_hold_and_reset(procs, monitor, tmp_path):
     from std_srvs.srv import SetBool, Trigger
 
     from ilc_msgs.msg import Feedforward, LearningStatus, Trial
-    from ilc_nodes.learner_node import STATUS_QOS
-    from sim_plants.nodes.plant_node import FEEDFORWARD_SUB_QOS, TRIAL_QOS
+    from ilc_topics.qos import FEEDFORWARD_SUB_QOS, STATUS_QOS, TRIAL_QOS
     from sim_plants.registry import get_setup
 
     setup = get_setup("lag")

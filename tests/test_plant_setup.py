@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from ilc_core.law import LawError
-from sim_plants.plant import check_options, load_reference, number_option
+from ilc_core.problem import check_options, number_option
+from ilc_core.reference import load_reference
 from sim_plants.registry import get_setup
 
 

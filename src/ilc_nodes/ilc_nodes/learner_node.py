@@ -18,18 +18,11 @@ import threading
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ilc_core.supervisor import STATE_NAMES, Supervisor
 from ilc_nodes.learning import LearnerCore
-from sim_plants.nodes.plant_node import FEEDFORWARD_QOS, TRIAL_QOS
-from sim_plants.nodes.validation import from_field, to_array
-
-# LearningStatus: reliable, transient-local, keep-last 100, so that a monitor or logger that joins
-# late (or discovers the topic after the first trials) still gets the recent history.
-STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
+from ilc_topics.qos import FEEDFORWARD_QOS, STATUS_QOS, TRIAL_QOS
+from ilc_topics.validation import from_field, to_array
 
 class LearnerNode(Node):
     def __init__(self):

@@ -1,4 +1,4 @@
-"""ROS-free checks and conversions shared by the plant and learner nodes.
+"""ROS-free checks and conversions shared by plant nodes, device drivers and the learner.
 
 Every check returns ``None`` for good data or a specific, human-readable reason.
 """

@@ -5,8 +5,8 @@ input limits (the one place where plant-side saturation happens), and returns th
 input and the measured output. Its noise comes from its own numpy Generator seeded at
 construction, so the same seed gives the same sequence of trials offline and through ROS.
 
-A PlantSetup bundles what an experiment needs: the reference, a truth plant (optionally
-with model error), and the learning laws that make sense for it, built on its control model.
+A PlantSetup is a built-in plant's ControlProblem (reference, laws on its control model;
+ilc_core.problem) plus its truth plant (optionally with model error).
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ilc_core.law import Law, LawError, as_trial_vector
+from ilc_core.law import as_trial_vector
+from ilc_core.problem import ControlProblem
 
 
 @dataclass(frozen=True)
@@ -55,31 +56,12 @@ class Plant(ABC):
         """Output of one trial for the (saturated) input u; may draw noise from self.rng."""
 
 
-class PlantSetup(ABC):
-    """What an experiment on one plant needs: reference, truth plant, laws."""
-
-    name: str = "plant"
-    laws: tuple[str, ...] = ()
-    default_law: str = "none"
-    sample_time: float = 1.0
-
-    def reference(self, path=None) -> np.ndarray:
-        """The trial reference r (length N); from a .csv/.npy file when ``path`` is given."""
-        if path is None:
-            return self.default_reference()
-        return load_reference(path)
-
-    @abstractmethod
-    def default_reference(self) -> np.ndarray:
-        """The plant's documented default reference."""
+class PlantSetup(ControlProblem):
+    """A built-in plant: its control problem (reference, laws) plus a truth simulation."""
 
     @abstractmethod
     def truth(self, reference: np.ndarray, seed: int = 0, model_error: float | None = None) -> Plant:
         """The truth simulation for trials of the reference's length."""
-
-    @abstractmethod
-    def make_law(self, law: str, reference: np.ndarray, options: dict | None = None) -> Law:
-        """A learning law built on this plant's control model."""
 
     def run_experiment(self, law: str, trials: int, seed: int = 0, model_error=None,
                        reference_path=None, options: dict | None = None) -> dict:
@@ -90,41 +72,3 @@ class PlantSetup(ABC):
         learner = self.make_law(law, reference, options)
         truth = self.truth(reference, seed=seed, model_error=model_error)
         return run_trials(truth, learner, reference, trials)
-
-    def check_law(self, law: str) -> None:
-        if law not in self.laws:
-            raise LawError(f"law {law!r} is not available for plant {self.name!r}; "
-                           f"choose one of {', '.join(self.laws)}")
-
-
-def load_reference(path) -> np.ndarray:
-    """Read a reference from a 1-D (or one-column) .npy file or a one-column (or last-column) .csv file."""
-    path = str(path)
-    if path.endswith(".npy"):
-        data = np.load(path)
-        if data.ndim == 2 and data.shape[1] == 1:
-            data = data[:, 0]
-        if data.ndim != 1:
-            raise ValueError(f"reference in {path} must be 1-D or a single column, got shape {data.shape}")
-    elif path.endswith(".csv"):
-        data = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
-        data = data[:, -1]
-    else:
-        raise ValueError(f"reference file must be .csv or .npy: {path}")
-    return as_trial_vector(f"reference from {path}", data)
-
-
-def check_options(what: str, options: dict, known) -> None:
-    """LawError naming the option keys of ``options`` that are not in ``known`` (``what``: plant [law])."""
-    unknown = set(options) - set(known)
-    if unknown:
-        raise LawError(f"unknown {what} option(s) {sorted(unknown)}; known: {sorted(known)}")
-
-
-def number_option(options: dict, key: str, default, pop: bool = False) -> float:
-    """Law option ``key`` as a float (``default`` when absent); LawError naming the key otherwise."""
-    value = options.pop(key, default) if pop else options.get(key, default)
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise LawError(f"law option {key!r} must be a number, got {value!r}") from None

@@ -103,7 +103,7 @@ def run(args):
                 print(f"{tag}trial {msg.trial:>3}  NRMSE {msg.nrmse:.4e}  max|e| {msg.error_max:.4e}  "
                       f"update {1e3 * msg.update_seconds:7.2f} ms{extra}", flush=True)
 
-        from ilc_nodes.learner_node import STATUS_QOS
+        from ilc_topics.qos import STATUS_QOS
 
         subs = [node.create_subscription(LearningStatus, f"{e['ns']}/learning_status",
                                          lambda m, lab=e["label"]: on_status(m, lab), STATUS_QOS) for e in entries]

@@ -84,7 +84,7 @@ def read_vertices(path) -> np.ndarray:
 
 def read_reference(path):
     """A y_ref file (load_reference); CommandError naming the problem."""
-    from sim_plants.plant import load_reference
+    from ilc_core.reference import load_reference
 
     try:
         return load_reference(path)

@@ -25,7 +25,8 @@ from ilc_core.metrics import trial_metrics
 from sim_plants.ejet.control import EjetControlModel
 from sim_plants.ejet.params import EjetParams, load_yaml
 from sim_plants.ejet.truth import EjetValidityError, TruthSimulator
-from sim_plants.plant import Plant, PlantSetup, number_option
+from ilc_core.problem import number_option
+from sim_plants.plant import Plant, PlantSetup
 
 SIM = load_yaml()["simulation"]
 LEARN = load_yaml()["learning"]

@@ -15,7 +15,8 @@ from ilc_core.laws.none import NoLearningLaw
 from ilc_core.nonlinear import CasadiLiftedModel
 from sim_plants.msd import model as msd
 from sim_plants.msd.perturb import relative_error
-from sim_plants.plant import Plant, PlantSetup, check_options, number_option
+from ilc_core.problem import check_options, number_option
+from sim_plants.plant import Plant, PlantSetup
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
 OPTIONS = {"gamma", "track_condition", "solver"}  # --option KEY=VALUE accepted by make_law

@@ -32,7 +32,8 @@ from ilc_core.qfilter import TimeVaryingQ, default_width
 from sim_plants.murd.axis import AxisPlant, control_model
 from sim_plants.murd.contour import ContourMetric
 from sim_plants.murd.path import reference_path
-from sim_plants.plant import PlantSetup, number_option
+from ilc_core.problem import number_option
+from sim_plants.plant import PlantSetup
 
 PARAMS = yaml.safe_load(pathlib.Path(__file__).with_name("params.yaml").read_text())
 SAMPLE_TIME = float(PARAMS["sample_time"])

@@ -31,21 +31,10 @@ import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from sim_plants.nodes.validation import feedforward_problem, from_field, to_array
+from ilc_topics.qos import FEEDFORWARD_SUB_QOS, TRIAL_QOS
+from ilc_topics.validation import feedforward_problem, from_field, to_array
 from sim_plants.registry import get_setup
-
-# Trial: reliable, keep-last 10; transient-local so that a restarted learner gets the trials it missed.
-TRIAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# Feedforward: reliable, transient-local, depth 1 (a restarted plant gets the latest).
-FEEDFORWARD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# What the plant node subscribes with: deeper, so that a burst of feedforward is not collapsed.
-FEEDFORWARD_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
 
 class PlantNode(Node):
     def __init__(self, default_plant: str = "lag", node_name: str = "plant", axis: str | None = None):

@@ -27,7 +27,8 @@ from ilc_core.laws.newton import NewtonLaw
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear.lifting import Lifting
-from sim_plants.plant import Plant, PlantSetup, check_options, number_option
+from ilc_core.problem import check_options, number_option
+from sim_plants.plant import Plant, PlantSetup
 from sim_plants.printhead.models import PARAMS, TruthLoop, control_model
 from sim_plants.printhead.multirate import MultirateLaw
 from sim_plants.printhead.rates import downsample

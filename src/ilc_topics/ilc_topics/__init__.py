@@ -1,0 +1,1 @@
+"""The topic contract of ilc-ros: names and QoS (qos), field conversion and validation (validation)."""

@@ -48,8 +48,9 @@ def stop(p, sig=signal.SIGINT, timeout=30):
 
 
 def bench_graph(plant, law, trials, env, work, monitor):
-    from ilc_msgs.msg import Feedforward, LearningStatus, Trial
     from ilc_topics.qos import FEEDFORWARD_SUB_QOS, STATUS_QOS, TRIAL_QOS
+
+    from ilc_msgs.msg import Feedforward, LearningStatus, Trial
 
     sim_ms = truth_trial_ms(plant)  # just before the graph: the machine's load varies
     ns = f"/{plant}"
@@ -105,11 +106,11 @@ def truth_trial_ms(plant, repeats=5):
 
 
 def bench_logger(n_samples, count, compression, env, work, monitor):
+    from ilc_topics.qos import TRIAL_QOS
+    from ilc_topics.validation import to_array
     from rclpy.serialization import serialize_message
 
     from ilc_msgs.msg import Trial
-    from ilc_topics.qos import TRIAL_QOS
-    from ilc_topics.validation import to_array
 
     rng = np.random.default_rng(0)
     k = np.arange(n_samples)

@@ -13,12 +13,12 @@ import time
 
 import numpy as np
 import pytest
+from ilc_topics.validation import to_array
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import serialize_message
 
 from ilc_nodes import bag as bagmod
-from ilc_topics.validation import to_array
 
 
 def trial_msg(k: int, n: int = 50):

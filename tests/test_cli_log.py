@@ -9,10 +9,10 @@ import sys
 
 import numpy as np
 import pytest
+from ilc_topics.validation import to_array
 from rclpy.serialization import serialize_message
 
 from ilc_nodes.bag import BagWriter
-from ilc_topics.validation import to_array
 from sim_plants.registry import get_setup
 
 

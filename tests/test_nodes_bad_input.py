@@ -8,9 +8,9 @@ import time
 
 import numpy as np
 import pytest
+from ilc_topics.validation import to_array
 
 from ilc_nodes.graph import node_command, ros_args
-from ilc_topics.validation import to_array
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 
@@ -36,8 +36,9 @@ def lag_trial(k, n=200, output=None, plant="lag"):
 
 
 def test_learner_rejects_bad_trials_and_keeps_running(procs, monitor, tmp_path):
-    from ilc_msgs.msg import Feedforward, LearningStatus, Trial
     from ilc_topics.qos import FEEDFORWARD_SUB_QOS, STATUS_QOS, TRIAL_QOS
+
+    from ilc_msgs.msg import Feedforward, LearningStatus, Trial
 
     learner = start(procs, tmp_path, "learner", "learner", "/lag", {"model": "lag"})
     monitor.subscribe("/lag/feedforward", Feedforward, FEEDFORWARD_SUB_QOS)
@@ -67,8 +68,9 @@ def test_learner_rejects_bad_trials_and_keeps_running(procs, monitor, tmp_path):
 
 
 def test_plant_rejects_bad_feedforward(procs, monitor, tmp_path):
-    from ilc_msgs.msg import Feedforward, Trial
     from ilc_topics.qos import FEEDFORWARD_QOS, TRIAL_QOS
+
+    from ilc_msgs.msg import Feedforward, Trial
 
     ff_pub = monitor.publisher("/p/feedforward", Feedforward, FEEDFORWARD_QOS)
     bad = Feedforward()

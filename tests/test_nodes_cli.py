@@ -57,13 +57,13 @@ def test_run_starts_a_node_with_ros_args(ros_env, procs, tmp_path):
 
 
 def test_replay_republishes_a_log(ros_env, procs, monkeypatch, tmp_path):
+    from ilc_topics.qos import TRIAL_QOS
+    from ilc_topics.validation import to_array
     from rclpy.serialization import serialize_message
 
     from ilc_msgs.msg import Trial
     from ilc_nodes.bag import BagWriter
     from ilc_nodes.monitor import Monitor
-    from ilc_topics.qos import TRIAL_QOS
-    from ilc_topics.validation import to_array
 
     w = BagWriter(tmp_path / "bag")
     cid = w.add_topic("/lag/trial", "ilc_msgs/msg/Trial")

@@ -35,8 +35,9 @@ def status_trials(monitor, topic) -> list[int]:
 
 
 def watch_status(monitor, ns):
-    from ilc_msgs.msg import LearningStatus
     from ilc_topics.qos import STATUS_QOS
+
+    from ilc_msgs.msg import LearningStatus
 
     return monitor.subscribe(f"{ns}/learning_status", LearningStatus, STATUS_QOS)
 
@@ -81,8 +82,9 @@ def test_printhead_ililc_through_ros_equals_offline(procs, monitor, tmp_path):
 
 
 def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path):
-    from ilc_msgs.msg import Feedforward, Trial
     from ilc_topics.qos import FEEDFORWARD_SUB_QOS, TRIAL_QOS
+
+    from ilc_msgs.msg import Feedforward, Trial
 
     ns = "/lag"
     state = str(tmp_path / "learner.npz")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from ilc_topics.validation import to_array
 
 from ilc_nodes.graph import node_command, ros_args
-from ilc_topics.validation import to_array
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(90)]
 
@@ -21,10 +21,10 @@ def zero_trial(k, r):
 
 
 def test_learner_hold_and_reset(procs, monitor, tmp_path):
+    from ilc_topics.qos import FEEDFORWARD_SUB_QOS, STATUS_QOS, TRIAL_QOS
     from std_srvs.srv import SetBool, Trigger
 
     from ilc_msgs.msg import Feedforward, LearningStatus, Trial
-    from ilc_topics.qos import FEEDFORWARD_SUB_QOS, STATUS_QOS, TRIAL_QOS
     from sim_plants.registry import get_setup
 
     setup = get_setup("lag")

@@ -16,13 +16,14 @@ import sys
 import threading
 
 import rclpy
+from ilc_topics.qos import FEEDFORWARD_QOS, STATUS_QOS, TRIAL_QOS
+from ilc_topics.validation import from_field, to_array
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from ilc_core.supervisor import STATE_NAMES, Supervisor
 from ilc_nodes.learning import LearnerCore
-from ilc_topics.qos import FEEDFORWARD_QOS, STATUS_QOS, TRIAL_QOS
-from ilc_topics.validation import from_field, to_array
+
 
 class LearnerNode(Node):
     def __init__(self):

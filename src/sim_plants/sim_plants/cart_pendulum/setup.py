@@ -17,9 +17,9 @@ from ilc_core.laws.newton import NewtonLaw
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear import CasadiLiftedModel
+from ilc_core.problem import check_options, number_option
 from sim_plants.cart_pendulum import model as cp
 from sim_plants.msd.perturb import relative_error
-from ilc_core.problem import check_options, number_option
 from sim_plants.plant import Plant, PlantSetup
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())

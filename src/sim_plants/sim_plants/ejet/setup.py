@@ -22,10 +22,10 @@ from ilc_core.laws.ililc import IlilcLaw
 from ilc_core.laws.newton import NewtonLaw
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.metrics import trial_metrics
+from ilc_core.problem import number_option
 from sim_plants.ejet.control import EjetControlModel
 from sim_plants.ejet.params import EjetParams, load_yaml
 from sim_plants.ejet.truth import EjetValidityError, TruthSimulator
-from ilc_core.problem import number_option
 from sim_plants.plant import Plant, PlantSetup
 
 SIM = load_yaml()["simulation"]

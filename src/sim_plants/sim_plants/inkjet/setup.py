@@ -21,8 +21,8 @@ from ilc_core.law import Law
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.norm_optimal import NormOptimalLaw
 from ilc_core.lifted.model import LiftedLTI
-from sim_plants.inkjet.channel import PARAMS, SAMPLE_TIME, transfer_function, vertices
 from ilc_core.problem import check_options, number_option
+from sim_plants.inkjet.channel import PARAMS, SAMPLE_TIME, transfer_function, vertices
 from sim_plants.plant import Plant, PlantSetup
 
 SETUP = PARAMS["setup"]

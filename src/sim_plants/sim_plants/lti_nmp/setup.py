@@ -17,8 +17,8 @@ from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.prior_art import PriorArtLaw
 from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear import Lifting, LinearLiftedMap
-from sim_plants.cart_pendulum.setup import rest_to_rest
 from ilc_core.problem import check_options, number_option
+from sim_plants.cart_pendulum.setup import rest_to_rest
 from sim_plants.plant import Plant, PlantSetup
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())

@@ -13,9 +13,9 @@ from ilc_core.laws.gradient import GradientLaw
 from ilc_core.laws.newton import NewtonLaw
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.nonlinear import CasadiLiftedModel
+from ilc_core.problem import check_options, number_option
 from sim_plants.msd import model as msd
 from sim_plants.msd.perturb import relative_error
-from ilc_core.problem import check_options, number_option
 from sim_plants.plant import Plant, PlantSetup
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())

@@ -28,11 +28,11 @@ from ilc_core.laws.norm_optimal import NormOptimalLaw
 from ilc_core.laws.pd import PDTypeLaw
 from ilc_core.laws.ptype import PTypeLaw
 from ilc_core.metrics import max_abs, rms, trial_metrics
+from ilc_core.problem import number_option
 from ilc_core.qfilter import TimeVaryingQ, default_width
 from sim_plants.murd.axis import AxisPlant, control_model
 from sim_plants.murd.contour import ContourMetric
 from sim_plants.murd.path import reference_path
-from ilc_core.problem import number_option
 from sim_plants.plant import PlantSetup
 
 PARAMS = yaml.safe_load(pathlib.Path(__file__).with_name("params.yaml").read_text())

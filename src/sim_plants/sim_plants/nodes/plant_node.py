@@ -29,12 +29,13 @@ import time
 
 import numpy as np
 import rclpy
+from ilc_topics.qos import FEEDFORWARD_SUB_QOS, TRIAL_QOS
+from ilc_topics.validation import feedforward_problem, from_field, to_array
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from ilc_topics.qos import FEEDFORWARD_SUB_QOS, TRIAL_QOS
-from ilc_topics.validation import feedforward_problem, from_field, to_array
 from sim_plants.registry import get_setup
+
 
 class PlantNode(Node):
     def __init__(self, default_plant: str = "lag", node_name: str = "plant", axis: str | None = None):

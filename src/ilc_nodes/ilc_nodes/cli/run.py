@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-import subprocess
+import sys
 
 from ilc_nodes.cli.common import CommandError
 
@@ -13,7 +13,9 @@ def register(sub):
 
     p = sub.add_parser("run", help="start one node (the local `ros2 run`)",
                        description="Start one node in the foreground; everything after NODE is passed to it "
-                                   "(e.g. --ros-args -p law:=ptype -r __ns:=/lag). Nodes: " + ", ".join(sorted(NODES)),
+                                   "(e.g. --ros-args -p law:=ptype -r __ns:=/lag). The command becomes the node "
+                                   "(same process): Ctrl-C and SIGTERM reach it directly and it shuts down in "
+                                   "its own way. Nodes: " + ", ".join(sorted(NODES)),
                        prefix_chars="-")
     p.add_argument("node", help="node executable: " + ", ".join(sorted(NODES)))
     p.add_argument("node_args", nargs="*", help="arguments passed to the node (--ros-args ...)")
@@ -21,19 +23,37 @@ def register(sub):
 
 
 def run(args):
-    from ilc_nodes.graph import local_env, node_command
+    from ilc_nodes.graph import node_command
 
     try:
         argv = node_command(args.node)
     except KeyError as exc:
         raise CommandError(exc.args[0]) from exc
+    exec_node(argv + list(args.node_args) + list(args.extra), user_env())
+
+
+def user_env() -> dict:
+    """The node's environment: localhost discovery unless the user chose otherwise, and the
+    user's ROS_DOMAIN_ID (unset = 0, as under `ros2 run`), never a random one."""
+    from ilc_nodes.graph import local_env
+
     env = local_env()
     if "ROS_DOMAIN_ID" not in os.environ:
-        env.pop("ROS_DOMAIN_ID", None)  # `ros2 run` semantics: the user's domain (default 0)
-    argv += list(args.node_args) + list(args.extra)
+        env.pop("ROS_DOMAIN_ID", None)
+    return env
+
+
+def exec_node(argv: list[str], env: dict) -> None:
+    """Replace this process by the node ``argv`` (does not return on success).
+
+    The process keeps its pid, terminal and process group, so Ctrl-C (SIGINT to the group)
+    and a SIGTERM to this pid reach the node itself, which finishes its own shutdown (the
+    trial logger writes its bag's footer); nothing is left behind and the exit status is the
+    node's. A child process would have to forward every signal and could be orphaned.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
     try:
-        code = subprocess.call(argv, env=env)
-    except KeyboardInterrupt:
-        code = 130
-    if code not in (0, 130, -2):
-        raise CommandError(f"{args.node} exited with status {code}")
+        os.execve(argv[0], argv, env)
+    except OSError as exc:
+        raise CommandError(f"cannot start {' '.join(argv[:2])}: {exc.strerror}") from exc

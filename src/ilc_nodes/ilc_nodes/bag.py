@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import pathlib
 import re
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -33,6 +34,7 @@ from mcap.writer import CompressionType, Writer
 SEPARATOR = "=" * 80
 BUILTIN_TYPES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
                  "uint32", "int64", "uint64", "string", "wstring"}
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # MCAP spec: the first (and last) 8 bytes of a file
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
 
@@ -257,12 +259,29 @@ def mcap_path(path) -> pathlib.Path:
     return path
 
 
+def check_mcap(fh, name) -> int:
+    """How many bytes of the MCAP magic the open file ``fh`` holds (8 for any real MCAP file);
+    ValueError if it starts otherwise (an empty file or a torn magic is a bag cut short, not a
+    foreign file)."""
+    head = fh.read(len(MCAP_MAGIC))
+    fh.seek(0)
+    if not MCAP_MAGIC.startswith(head):
+        raise ValueError(f"{name} is not an MCAP file (it starts with {head!r}, an MCAP file with {MCAP_MAGIC!r})")
+    return len(head)
+
+
 def iter_records(path) -> Iterator:
     """MCAP records of a file, chunk contents expanded, stopping quietly at a truncated tail.
 
     Yields records; the last item may be an ``McapError``/``EOFError`` describing the truncation.
+    Raises ValueError for a file that is not MCAP at all.
     """
-    with open(mcap_path(path), "rb") as fh:
+    file = mcap_path(path)
+    with open(file, "rb") as fh:
+        n = check_mcap(fh, file)
+        if n < len(MCAP_MAGIC):
+            yield EOFError(f"only {n} of the {len(MCAP_MAGIC)} bytes of the MCAP magic: nothing was written (yet)")
+            return
         reader = StreamReader(fh, skip_magic=False, emit_chunks=True)
         try:
             for record in reader.records:
@@ -270,7 +289,8 @@ def iter_records(path) -> Iterator:
                     yield from breakup_chunk(record, validate_crc=True)
                 else:
                     yield record
-        except (McapError, EOFError, ValueError, KeyError, OSError, RuntimeError) as exc:
+        # struct.error: mcap's record parsers on a record cut short (e.g. inside the summary)
+        except (McapError, EOFError, ValueError, KeyError, OSError, RuntimeError, struct.error) as exc:
             yield exc
 
 
@@ -284,7 +304,7 @@ def read_bag(path) -> ReadResult:
 
     for rec in iter_records(path):
         if isinstance(rec, Exception):
-            error = f"{type(rec).__name__}: {rec}" or "truncated"
+            error = f"{type(rec).__name__}: {rec}" if str(rec) else f"{type(rec).__name__} (the file is cut short)"
             break
         if isinstance(rec, Schema):
             schemas[rec.id] = rec
@@ -303,13 +323,16 @@ def read_bag(path) -> ReadResult:
                       complete, error)
 
 
-def reindex(directory, compression: str = "zstd") -> ReadResult:
+def reindex(path, compression: str = "zstd") -> ReadResult:
     """Rewrite a bag (e.g. after SIGKILL) from everything readable: summary, footer, metadata.yaml.
 
-    The original file is replaced atomically; returns what was read.
+    ``path`` is anything ``mcap_path`` accepts. The .mcap file is replaced atomically, and
+    metadata.yaml beside it is (re)written for a bag directory (``path`` a directory, or a file
+    with a metadata.yaml beside it), never created next to a lone .mcap file. Returns what was
+    read (``complete``: whether the file had its footer before).
     """
-    directory = pathlib.Path(directory)
-    src = mcap_path(directory)
+    src = mcap_path(path)
+    directory = src.parent
     result = read_bag(src)
     tmp = src.with_name(src.name + ".reindex")
     with open(tmp, "wb") as fh:
@@ -330,6 +353,8 @@ def reindex(directory, compression: str = "zstd") -> ReadResult:
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, src)
+    if not (pathlib.Path(path).is_dir() or (directory / "metadata.yaml").is_file()):
+        return result
     times = [m.log_time for m in result.messages]
     write_metadata(directory, src.name, min(times) if times else 0, max(times) if times else 0,
                    [(t, mt, q, counts[t]) for t, (mt, q) in result.topics.items()])
@@ -359,4 +384,4 @@ def deserializer():
 
 
 __all__ = ["BagWriter", "BagMessage", "ReadResult", "full_definition", "qos_yaml", "read_bag", "reindex",
-           "deserializer", "is_bag", "mcap_path", "write_metadata"]
+           "deserializer", "is_bag", "mcap_path", "check_mcap", "write_metadata"]

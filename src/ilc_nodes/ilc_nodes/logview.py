@@ -21,22 +21,39 @@ FEEDFORWARD = "ilc_msgs/msg/Feedforward"
 
 
 def load(path) -> dict:
-    """{'result': ReadResult, 'trials': {topic: [msg...]}, 'status': {topic: [msg...]}, 'counts': {...}}."""
+    """{'result': ReadResult, 'trials': {topic: [msg...]}, 'status': {topic: [msg...]}, 'counts': {...},
+    'duplicates': {topic: {trial: {'copies': n, 'identical': bool}}}}.
+
+    One Trial message per trial index and topic (the first one logged): transient-local history
+    can deliver a trial twice, and a restarted plant counts from 0 again. The indices that
+    occurred more than once are in 'duplicates' ('identical': every copy has the same bytes).
+    """
     result = read_bag(path)
     decode = deserializer()
-    trials, status, counts = defaultdict(list), defaultdict(list), defaultdict(int)
+    raw, status, counts = defaultdict(list), defaultdict(list), defaultdict(int)
     for m in result.messages:
         counts[m.topic] += 1
         if m.msgtype == TRIAL:
-            trials[m.topic].append(decode(m.msgtype, m.data))
+            raw[m.topic].append((decode(m.msgtype, m.data), m.data))
         elif m.msgtype == STATUS:
             status[m.topic].append(decode(m.msgtype, m.data))
-    for topic in trials:  # one row per trial index (transient-local history can repeat a trial)
-        seen = {}
-        for msg in trials[topic]:
-            seen.setdefault(int(msg.trial), msg)
-        trials[topic] = [seen[k] for k in sorted(seen)]
-    return {"result": result, "trials": dict(trials), "status": dict(status), "counts": dict(counts)}
+    trials, duplicates = {}, {}
+    for topic, items in raw.items():
+        trials[topic], duplicates[topic] = one_per_trial(items)
+    return {"result": result, "trials": trials, "status": dict(status), "counts": dict(counts),
+            "duplicates": duplicates}
+
+
+def one_per_trial(items) -> tuple[list, dict]:
+    """(msg, cdr bytes) pairs -> (first msg of each trial index, by index; {index: {'copies', 'identical'}}
+    for the indices logged more than once)."""
+    by_trial: dict[int, list] = defaultdict(list)
+    for msg, data in items:
+        by_trial[int(msg.trial)].append((msg, data))
+    first = [by_trial[k][0][0] for k in sorted(by_trial)]
+    dups = {k: {"copies": len(c), "identical": all(d == c[0][1] for _, d in c)}
+            for k, c in sorted(by_trial.items()) if len(c) > 1}
+    return first, dups
 
 
 def signals(msg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -45,6 +62,9 @@ def signals(msg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def info(path) -> dict:
+    """Summary of a bag: complete or cut short, topics and counts, per Trial topic one row of
+    metrics per trial index and the duplicates merged into it ('count' extra messages, the
+    'trials' indices they had, the 'differing' ones whose copies are not byte-identical)."""
     data = load(path)
     res = data["result"]
     out = {"path": str(path), "complete": res.complete, "truncated_reason": res.error,
@@ -57,8 +77,18 @@ def info(path) -> dict:
             r, u, y = signals(msg)
             rows.append({"trial": int(msg.trial), **trial_metrics(r, y), "stale": bool(msg.stale),
                          "feedforward_trial": int(msg.feedforward_trial), "n": int(r.size)})
-        out["plants"].append({"topic": topic, "plant": msgs[0].plant if msgs else "", "trials": rows})
+        dups = data["duplicates"][topic]
+        out["plants"].append({"topic": topic, "plant": msgs[0].plant if msgs else "", "trials": rows,
+                              "duplicates": {"count": sum(d["copies"] - 1 for d in dups.values()),
+                                             "trials": list(dups),
+                                             "differing": [k for k, d in dups.items() if not d["identical"]]}})
     return out
+
+
+def cell(x) -> str:
+    """A float as a CSV cell: the shortest text that reads back to the same float (``3.04e-05``,
+    ``nan``, ``inf``), never a numpy repr such as ``np.float64(3.04e-05)``."""
+    return repr(float(x))
 
 
 def export_csv(path, directory) -> list[str]:
@@ -76,16 +106,16 @@ def export_csv(path, directory) -> list[str]:
             for msg in msgs:
                 r, _, y = signals(msg)
                 m = trial_metrics(r, y)
-                w.writerow([msg.trial, repr(m["nrmse"]), repr(m["rms"]), repr(m["max_abs"]), int(msg.stale),
+                w.writerow([msg.trial, cell(m["nrmse"]), cell(m["rms"]), cell(m["max_abs"]), int(msg.stale),
                             msg.feedforward_trial])
         sig = directory / f"{stem}_signals.csv"
         with open(sig, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["trial", "k", "t", "reference", "input", "output"])
             for msg in msgs:
-                r, u, y = signals(msg)
-                for k in range(r.size):
-                    w.writerow([msg.trial, k, repr(k * msg.sample_time), repr(r[k]), repr(u[k]), repr(y[k])])
+                r, u, y = (map(cell, x.tolist()) for x in signals(msg))
+                for k, row in enumerate(zip(r, u, y)):
+                    w.writerow([msg.trial, k, cell(k * msg.sample_time), *row])
         written += [str(summary), str(sig)]
     for topic, msgs in data["status"].items():
         stem = topic.strip("/").replace("/", "_")
@@ -94,8 +124,8 @@ def export_csv(path, directory) -> list[str]:
             w = csv.writer(fh)
             w.writerow(["trial", "law", "nrmse", "error_rms", "error_max", "update_seconds", "state", "message"])
             for s in msgs:
-                w.writerow([s.trial, s.law, repr(s.nrmse), repr(s.error_rms), repr(s.error_max),
-                            repr(s.update_seconds), s.state, s.message])
+                w.writerow([s.trial, s.law, cell(s.nrmse), cell(s.error_rms), cell(s.error_max),
+                            cell(s.update_seconds), s.state, s.message])
         written.append(str(f))
     return written
 

@@ -1,8 +1,10 @@
-"""`ilc log info|replay|export|plot PATH`: inspect, republish, export and plot trial logs."""
+"""`ilc log info|replay|export|plot|reindex PATH`: inspect, republish, export, plot and repair trial logs."""
 
 from __future__ import annotations
 
-import subprocess
+import os
+import shlex
+import sys
 
 from ilc_nodes.cli.common import CommandError, emit
 
@@ -38,18 +40,30 @@ def register(sub):
     r.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
                    help="start once every Trial topic has N subscribers (at most 30 s)")
     r.set_defaults(func=run_replay)
+    x = lsub.add_parser("reindex", help="repair a bag that was not finalised (the local `ros2 bag reindex`)",
+                        description="Rewrite a bag whose logger was killed (no summary or footer: rosbags, "
+                                    "ros2 bag and Foxglove refuse it) from every complete chunk, with summary, "
+                                    "footer and metadata.yaml. Only for a bag that no logger writes any more.")
+    x.add_argument("path", help="bag directory, log directory holding one bag, or .mcap file")
+    x.add_argument("--json", action="store_true", help="print one JSON object")
+    x.set_defaults(func=run_reindex)
     p.set_defaults(func=lambda args: p.print_help())
 
 
 def _table_info(obj):
-    lines = [f"bag {obj['path']}  ({'complete' if obj['complete'] else 'incomplete: ' + obj['truncated_reason']})",
-             f"{obj['message_count']} messages"]
+    state = "complete" if obj["complete"] else "NOT FINALISED: " + obj["truncated_reason"]
+    lines = [f"bag {obj['path']}  ({state})"]
+    if obj["repair"]:
+        lines.append(f"no footer (the logger was killed or is still writing); once no logger writes it, "
+                     f"repair it with: {obj['repair']}")
+    lines.append(f"{obj['message_count']} messages")
     for t in obj["topics"]:
         lines.append(f"  {t['topic']:<32} {t['type']:<30} {t['count']:>6}")
     for p in obj["plants"]:
         ks = [r["trial"] for r in p["trials"]]
         lines.append(f"{p['topic']} (plant {p['plant']}): {len(ks)} trials"
                      + (f" {ks[0]}..{ks[-1]}" if ks else ""))
+        lines += _duplicates_line(p["duplicates"])
         lines.append(f"  {'trial':>5}  {'NRMSE':>12}  {'RMS':>12}  {'max |e|':>12}  stale")
         for r in p["trials"]:
             lines.append(f"  {r['trial']:>5}  {r['nrmse']:>12.4e}  {r['rms']:>12.4e}  {r['max_abs']:>12.4e}  "
@@ -57,24 +71,62 @@ def _table_info(obj):
     return "\n".join(lines)
 
 
+def _duplicates_line(dups) -> list[str]:
+    if not dups["count"]:
+        return []
+    line = (f"  {dups['count']} duplicate Trial message(s) for {len(dups['trials'])} trial index(es) "
+            f"{_ranges(dups['trials'])}; rows show the first one")
+    if dups["differing"]:
+        line += f"; different data under {_ranges(dups['differing'])} (a restarted plant?)"
+    return [line]
+
+
+def _ranges(ks: list[int]) -> str:
+    """[0, 1, 2, 5] -> '0..2, 5'."""
+    parts, start = [], 0
+    for i in range(1, len(ks) + 1):
+        if i == len(ks) or ks[i] != ks[i - 1] + 1:
+            parts.append(str(ks[start]) if start == i - 1 else f"{ks[start]}..{ks[i - 1]}")
+            start = i
+    return ", ".join(parts)
+
+
 def _load(func, *a):
     try:
         return func(*a)
-    except (OSError, ValueError) as exc:
+    except OSError as exc:
+        raise CommandError(f"{exc.filename}: {exc.strerror}" if exc.filename and exc.strerror else str(exc)) from exc
+    except ValueError as exc:
         raise CommandError(str(exc)) from exc
+
+
+def _print(obj, as_json, table) -> None:
+    """emit(), ending quietly when the reader of stdout has gone (`ilc log info BAG | head -1`)."""
+    try:
+        emit(obj, as_json, table)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the interpreter's last flush too
+        raise SystemExit(141) from None  # 128 + SIGPIPE, what a shell reports for `cat` in that place
+
+
+def repair_command(path) -> str:
+    return f"./ilc log reindex {shlex.quote(str(path))}"
 
 
 def run_info(args):
     from ilc_nodes import logview
 
-    emit(_load(logview.info, args.path), args.json, _table_info)
+    obj = _load(logview.info, args.path)
+    obj["repair"] = None if obj["complete"] else repair_command(args.path)
+    _print(obj, args.json, _table_info)
 
 
 def run_export(args):
     from ilc_nodes import logview
 
     files = _load(logview.export_csv, args.path, args.csv)
-    emit({"files": files}, args.json, lambda o: "\n".join(o["files"]))
+    _print({"files": files}, args.json, lambda o: "\n".join(o["files"]))
 
 
 def run_plot(args):
@@ -85,18 +137,36 @@ def run_plot(args):
     except ValueError as exc:
         raise CommandError(f"--trials needs comma-separated integers: {exc}") from exc
     out = _load(logview.plot, args.path, args.output, trials, args.topic)
-    emit({"png": out}, args.json, lambda o: f"wrote {o['png']}")
+    _print({"png": out}, args.json, lambda o: f"wrote {o['png']}")
 
 
 def run_replay(args):
-    from ilc_nodes.graph import local_env, node_command, ros_args
+    from ilc_nodes.cli.run import exec_node, user_env
+    from ilc_nodes.graph import node_command, ros_args
 
     argv = node_command("replay") + ros_args(params={"bag": str(args.path), "rate": float(args.rate),
                                                      "step": bool(args.step), "prefix": args.prefix,
                                                      "wait_for_subscribers": args.wait_for_subscribers})
-    try:
-        code = subprocess.call(argv, env=local_env())
-    except KeyboardInterrupt:
-        code = 130
-    if code not in (0, 130, -2):
-        raise CommandError(f"replay exited with status {code}")
+    exec_node(argv, user_env())
+
+
+def run_reindex(args):
+    from ilc_nodes.bag import mcap_path, reindex
+
+    result = _load(reindex, args.path)
+    counts = {}
+    for m in result.messages:
+        counts[m.topic] = counts.get(m.topic, 0) + 1
+    file = mcap_path(args.path)
+    meta = file.parent / "metadata.yaml"
+    obj = {"path": str(file), "metadata": str(meta) if meta.is_file() else None, "was_complete": result.complete,
+           "truncated_reason": result.error, "message_count": len(result.messages), "topics": counts}
+    _print(obj, args.json, _table_reindex)
+
+
+def _table_reindex(obj):
+    before = "had its footer already" if obj["was_complete"] else f"was cut short ({obj['truncated_reason']})"
+    lines = [f"rewrote {obj['path']} with summary and footer" + (" and metadata.yaml" if obj["metadata"] else "")
+             + f": {obj['message_count']} messages; it {before}"]
+    lines += [f"  {t:<32} {n:>6}" for t, n in obj["topics"].items()]
+    return "\n".join(lines)

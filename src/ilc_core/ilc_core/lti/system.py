@@ -25,7 +25,7 @@ import numbers
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import eig
+from scipy.linalg import eig, matrix_balance
 from scipy.signal import tf2ss
 
 from ilc_core.lifted import LiftedLTI, StateSpace, toeplitz_matvec
@@ -34,7 +34,7 @@ from ilc_core.lti.zoh import zoh
 from ilc_core.pulse.era import era
 
 DOMAINS = ("continuous", "discrete")
-MARKOV_RTOL = 1e-12         # C A^(k-1) B counts as zero below this times ||C|| ||A||^(k-1) ||B|| (as inversion.lti)
+MARKOV_RTOL = 1e-12         # C A^(k-1) B counts as zero below this times ||C A^(k-1)|| ||B|| (its rounding scale)
 REALISATION_RTOL = 1e-6     # automatic ERA order: smallest whose realisation reproduces h to this, relative
 MAX_REALISATION_ORDER = 40  # cap of the automatic ERA order
 
@@ -123,7 +123,9 @@ class DiscreteLTI:
             T [s].
         domain : {"discrete", "continuous"}
             Continuous models (in s) are discretised with a zero-order hold at T, through the
-            controllable canonical realisation of scipy.signal.tf2ss.
+            controllable canonical realisation of scipy.signal.tf2ss. The (discrete) realisation
+            is then diagonally balanced (scipy.linalg.matrix_balance: powers of 2, so exact),
+            which keeps canonical-form models of stiff plants well scaled.
         delay : int
             Extra pure input delay [samples], >= 0.
         """
@@ -145,6 +147,7 @@ class DiscreteLTI:
             A, B, C, D = tf2ss(num, den)
         if domain == "continuous":
             A, B = zoh(A, B, T)
+        A, B, C = _balanced(A, B, C)
         return cls(*_with_delay(A, B, C, float(np.squeeze(D)), delay), T)
 
     @classmethod
@@ -347,14 +350,11 @@ class DiscreteLTI:
                 raise ModelError("markov", "all samples are zero: the output would not depend on the input") from None
         if self.D != 0.0:
             return 0
-        x = self.B[:, 0].copy()
-        scale = np.linalg.norm(self.C) * np.linalg.norm(self.B)
-        norm_a = max(np.linalg.norm(self.A, 2), 1e-300) if self.order else 0.0
+        row, b = self.C[0].copy(), self.B[:, 0]  # row = C A^(k-1)
         for k in range(1, self.order + 1):
-            if abs(self.C[0] @ x) > MARKOV_RTOL * max(scale, 1e-300):
+            if abs(row @ b) > MARKOV_RTOL * np.linalg.norm(row) * np.linalg.norm(b):
                 return k
-            x = self.A @ x
-            scale *= norm_a
+            row = row @ self.A
         raise ModelError("model", "D = 0 and C A^(k-1) B = 0 for k = 1..n: the output does not depend on the input")
 
 
@@ -452,6 +452,14 @@ def _with_delay(A, B, C, D: float, delay: int) -> tuple[np.ndarray, np.ndarray, 
     Cd[0, :n] = C[0]
     Cd[0, n + d - 1] = D
     return Ad, Bd, Cd, 0.0
+
+
+def _balanced(A, B, C) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Similarity x = S x_b with the diagonal power-of-2 S that balances A's rows and columns."""
+    if A.shape[0] == 0:
+        return A, B, C
+    Ab, (scale, _) = matrix_balance(A, permute=False, separate=True)
+    return Ab, B / scale[:, None], C * scale[None, :]
 
 
 def _fir_response(h: np.ndarray, theta: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ import pytest
 
 from ilc_core.law import LawError
 from ilc_core.supervisor import STATE_CONVERGED, STATE_DIVERGING, STATE_HELD, STATE_LEARNING, Supervisor
-from ilc_nodes.learning import LearnerCore
+from ilc_nodes.learning import LearnerCore, load_problem
 
 
 def feed(sup, errors):
@@ -58,7 +58,7 @@ def test_state_round_trip_and_bad_error():
 
 def test_learner_core_persists_and_resumes(tmp_path):
     state = tmp_path / "s.npz"
-    core = LearnerCore("lag", "ptype", state_file=str(state))
+    core = LearnerCore(load_problem("lag"), "ptype", state_file=str(state))
     from sim_plants.registry import get_setup
 
     setup = get_setup("lag")
@@ -67,16 +67,16 @@ def test_learner_core_persists_and_resumes(tmp_path):
         res = truth.run_trial(core.feedforward)
         out = core.process(k, "lag", core.reference, res.input, res.output)
         assert out.accepted and out.feedforward_trial == k + 1
-    again = LearnerCore("lag", "ptype", state_file=str(state))
+    again = LearnerCore(load_problem("lag"), "ptype", state_file=str(state))
     assert again.resumed and again.next_trial == 3
     np.testing.assert_array_equal(again.feedforward, core.feedforward)
     assert not again.process(2, "lag", core.reference, res.input, res.output).accepted  # duplicate
     with pytest.raises(ValueError, match="is for lag/ptype"):
-        LearnerCore("lag", "none", state_file=str(state))
+        LearnerCore(load_problem("lag"), "none", state_file=str(state))
 
 
 def test_learner_core_failed_update_keeps_last_good_feedforward(monkeypatch):
-    core = LearnerCore("lag", "ptype")
+    core = LearnerCore(load_problem("lag"), "ptype")
     good = core.feedforward.copy()
 
     def boom(u, y):
@@ -89,14 +89,14 @@ def test_learner_core_failed_update_keeps_last_good_feedforward(monkeypatch):
 
 
 def test_learner_core_max_input():
-    core = LearnerCore("lag", "ptype", options={"gain": 100.0}, max_input=0.5)
+    core = LearnerCore(load_problem("lag"), "ptype", options={"gain": 100.0}, max_input=0.5)
     out = core.process(0, "lag", core.reference, np.zeros(200), np.zeros(200))
     assert np.max(np.abs(out.feedforward)) == 0.5
 
 
 def test_learner_core_reports_the_laws_own_message():
     """An adaptive-Q switch (accepted or refused) reaches LearningStatus.message."""
-    core = LearnerCore("murd-x", "adaptive-q", options={"dwell": 2})
+    core = LearnerCore(load_problem("murd-x"), "adaptive-q", options={"dwell": 2})
     from sim_plants.registry import get_setup
 
     truth = get_setup("murd-x").truth(core.reference, seed=0)

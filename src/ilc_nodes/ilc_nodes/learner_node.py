@@ -1,8 +1,10 @@
 """Learner node: Trial -> (validate, supervise, law update, persist) -> Feedforward + LearningStatus.
 
-Parameters: model (plant setup whose control model builds the law; default lag), law (default:
-the plant's default law), law_options (JSON object string), reference_file, max_input (|u|
-bound of the published feedforward; inf = none), divergence_guard (bool), guard_patience,
+Parameters: model (built-in plant whose control model builds the law; default lag) or model_file
+(a plant description file, docs/your_machine.md), law (default: the plant's default law),
+law_options (JSON object string), reference_file (default: the plant's or file's reference),
+max_input (|u| bound of the published feedforward, on top of a file's input_limits; inf = none),
+divergence_guard (bool), guard_patience,
 guard_growth, converge_tolerance, state_file ('' = no persistence). Services: ~/reset
 (std_srvs/Trigger), ~/hold (std_srvs/SetBool). A rejected trial is logged with its reason and
 nothing is published from it; a failed update republishes the last good feedforward.
@@ -22,7 +24,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from ilc_core.supervisor import STATE_NAMES, Supervisor
-from ilc_nodes.learning import LearnerCore
+from ilc_nodes.learning import LearnerCore, load_problem
 
 
 class LearnerNode(Node):
@@ -34,7 +36,8 @@ class LearnerNode(Node):
 
         self._Feedforward, self._Status = Feedforward, LearningStatus
         p = self.declare_parameter
-        model = p("model", "lag").value
+        model = p("model", "").value
+        model_file = p("model_file", "").value
         law = p("law", "").value
         options_text = p("law_options", "{}").value
         try:
@@ -47,7 +50,7 @@ class LearnerNode(Node):
                                 growth_tolerance=float(p("guard_growth", 1.0).value),
                                 converge_tolerance=float(p("converge_tolerance", 1e-3).value),
                                 enabled=bool(p("divergence_guard", True).value))
-        self.core = LearnerCore(model, law, options, reference_file=p("reference_file", "").value,
+        self.core = LearnerCore(load_problem(model, model_file), law, options, reference_file=p("reference_file", "").value,
                                 max_input=float(p("max_input", math.inf).value), supervisor=supervisor,
                                 state_file=p("state_file", "").value)
         self.sample_time = float(self.core.setup.sample_time)
@@ -78,7 +81,11 @@ class LearnerNode(Node):
             out = self.core.process(int(msg.trial), msg.plant, from_field(msg.reference),
                                     from_field(msg.input), from_field(msg.output))
             if not out.accepted:
-                (self.get_logger().info if out.duplicate else self.get_logger().error)(out.reason)
+                # one call site per severity: rclpy refuses a call site whose severity changes between calls
+                if out.duplicate:
+                    self.get_logger().info(out.reason)
+                else:
+                    self.get_logger().error(out.reason)
                 return
             self._publish_feedforward()
         status = self._Status()

@@ -27,6 +27,20 @@ from sim_plants.registry import get_setup
 log = logging.getLogger(__name__)
 
 
+def load_problem(model: str = "", model_file: str = "") -> ControlProblem:
+    """The learner's control problem: a plant description file (needs ilc_core alone) or a built-in
+    plant by name (its setup in sim_plants; default lag)."""
+    if model_file:
+        if model:
+            raise ValueError(f"set either model ({model!r}) or model_file ({model_file!r}), not both")
+        from ilc_core.description.problem import DescribedProblem
+
+        return DescribedProblem.from_file(model_file)
+    from sim_plants.registry import get_setup  # built-in plants only: a file model never loads the simulators
+
+    return get_setup(model or "lag")
+
+
 @dataclass
 class Outcome:
     accepted: bool
@@ -42,19 +56,24 @@ class Outcome:
 
 
 class LearnerCore:
-    """One law on one plant's control model, its divergence guard and its persistent state."""
+    """One law on one plant's control model, its divergence guard and its persistent state.
 
-    def __init__(self, model: str, law: str = "", options: dict | None = None, reference_file: str = "",
-                 max_input: float = math.inf, supervisor: Supervisor | None = None, state_file: str = ""):
-        self.setup = get_setup(model)
-        self.model = model
-        self.law_name = law or self.setup.default_law
-        self.setup.check_law(self.law_name)
+    The published feedforward is clipped to the problem's input limits and to |u| <= max_input.
+    """
+
+    def __init__(self, problem: ControlProblem, law: str = "", options: dict | None = None,
+                 reference_file: str = "", max_input: float = math.inf, supervisor: Supervisor | None = None,
+                 state_file: str = ""):
+        self.setup = problem
+        self.model = problem.name
+        self.law_name = law or problem.default_law
+        problem.check_law(self.law_name)
         self.options = dict(options or {})
-        self.reference = self.setup.reference(reference_file or None)
+        self.reference = problem.reference(reference_file or None)
         if not max_input > 0:
             raise ValueError(f"max_input must be > 0, got {max_input}")
-        self.max_input = float(max_input)
+        lo, hi = problem.input_limits
+        self.input_bounds = (max(lo, -max_input), min(hi, max_input))
         self.supervisor = supervisor or Supervisor()
         self.state_file = pathlib.Path(state_file) if state_file else None
         self.resumed = False
@@ -100,8 +119,7 @@ class LearnerCore:
         self.save()
 
     def _limit(self, u) -> np.ndarray:
-        u = np.asarray(u, dtype=np.float64)
-        return np.clip(u, -self.max_input, self.max_input) if math.isfinite(self.max_input) else u
+        return np.clip(np.asarray(u, dtype=np.float64), *self.input_bounds)
 
     def _new_law_message(self, before: str) -> str:
         """What the law reported in this update (e.g. an accepted or refused Q switch), if new."""
@@ -116,7 +134,12 @@ class LearnerCore:
         if trial < self.next_trial:
             return Outcome(False, reason=f"trial {trial} already processed (next expected {self.next_trial})",
                            trial=trial, duplicate=True)
-        metrics = trial_metrics(self.reference, y)
+        with np.errstate(over="ignore", invalid="ignore"):
+            metrics = trial_metrics(self.reference, y)
+        if not all(math.isfinite(v) for v in metrics.values()):
+            return Outcome(False, reason=f"trial {trial} rejected: its error metrics overflow (output samples up to "
+                                         f"{np.max(np.abs(y)):.3g}); the last good feedforward stays in force",
+                           trial=trial)
         decision = self.supervisor.observe(trial, u, metrics["nrmse"])
         state, message, dt = decision.state, decision.message, 0.0
         if decision.learn:

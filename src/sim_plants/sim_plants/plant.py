@@ -1,7 +1,8 @@
 """The common interface of simulated plants and of plant setups.
 
 A Plant runs one trial: it takes the feedforward input u (length N), saturates it to its
-input limits (the one place where plant-side saturation happens), and returns the applied
+input limits and, where it has one, its slew-rate limit (the one place where plant-side
+saturation happens), and returns the applied
 input and the measured output. Its noise comes from its own numpy Generator seeded at
 construction, so the same seed gives the same sequence of trials offline and through ROS.
 
@@ -34,12 +35,16 @@ class Plant(ABC):
 
     name: str = "plant"
 
-    def __init__(self, sample_time: float, n_samples: int, input_limits=(-np.inf, np.inf), seed: int = 0):
+    def __init__(self, sample_time: float, n_samples: int, input_limits=(-np.inf, np.inf), seed: int = 0,
+                 rate_limit: float | None = None):
         if not sample_time > 0:
             raise ValueError(f"sample_time must be > 0 s, got {sample_time}")
+        if rate_limit is not None and not rate_limit > 0:
+            raise ValueError(f"rate_limit must be > 0 input units per sample, got {rate_limit}")
         self.sample_time = float(sample_time)
         self.n_samples = int(n_samples)
         self.input_limits = (float(input_limits[0]), float(input_limits[1]))
+        self.rate_limit = None if rate_limit is None else float(rate_limit)
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
 
@@ -47,6 +52,8 @@ class Plant(ABC):
         u = as_trial_vector("input u", u, self.n_samples)
         lo, hi = self.input_limits
         u_applied = np.clip(u, lo, hi)
+        if self.rate_limit is not None:
+            u_applied = slew_limited(u_applied, self.rate_limit)
         saturated = int(np.count_nonzero(u_applied != u))
         y = np.asarray(self._simulate(u_applied), dtype=np.float64)
         return TrialResult(u_applied, y, saturated)
@@ -54,6 +61,15 @@ class Plant(ABC):
     @abstractmethod
     def _simulate(self, u: np.ndarray) -> np.ndarray:
         """Output of one trial for the (saturated) input u; may draw noise from self.rng."""
+
+
+def slew_limited(u: np.ndarray, rate: float) -> np.ndarray:
+    """u with |u(k+1) - u(k)| <= rate: each sample moves at most ``rate`` from the applied one before it
+    (an actuator's slew limit; the first sample is free)."""
+    out = u.copy()
+    for k in range(1, out.size):
+        out[k] = min(max(out[k], out[k - 1] - rate), out[k - 1] + rate)
+    return out
 
 
 class PlantSetup(ControlProblem):

@@ -25,13 +25,18 @@ Regularisation (Tikhonov):
   noise-free to rounding (the regularised residual reaches eps y^T y) have their evidence maximum at
   sigma^2 -> 0, the least-squares limit: that is returned (reported as ridge, weight 0) when R is regular.
 
+Dead time: the leading taps that are indistinguishable from zero (|h(i)| <= 3 std(i), the 99.7 %
+band of their posterior / least-squares standard deviation) are set to exactly zero, so that the
+model's relative degree is the plant's and not 0 by noise (laws shift by it). The run stops at the
+first significant tap; when no tap is significant nothing is zeroed.
+
 The state-space realisation (``realise``) reuses the project's ERA (``ilc_core.pulse.era``), whose
 convention is strictly proper (y(0) = 0): h(0) goes into D.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg
@@ -54,7 +59,9 @@ class MarkovEstimate:
     Attributes
     ----------
     h : np.ndarray
-        h(0..m-1) [output unit / input unit].
+        h(0..m-1) [output unit / input unit], leading ``dead_time`` taps exactly zero.
+    std : np.ndarray
+        Standard deviation of each tap (posterior for tc, least squares / ridge otherwise), same unit.
     method : str
         ``"tc"`` (regularisation="auto") or ``"ridge"`` (a given weight; 0 = least squares).
     hyperparameters : dict
@@ -63,13 +70,17 @@ class MarkovEstimate:
         sigma^2 estimate [output unit^2].
     n_samples : int
         Equations used (samples of all trials).
+    dead_time : int
+        Leading taps set to zero as not significant [samples].
     """
 
     h: np.ndarray
+    std: np.ndarray
     method: str
     hyperparameters: dict = field(default_factory=dict)
     noise_variance: float = 0.0
     n_samples: int = 0
+    dead_time: int = 0
 
     @property
     def length(self) -> int:
@@ -80,8 +91,9 @@ class MarkovEstimate:
         return toeplitz_matvec(self.h, u)
 
     def summary(self) -> dict:
-        """{'method', hyperparameters..., 'noise_variance'} (JSON-ready)."""
-        return {"method": self.method, **self.hyperparameters, "noise_variance": self.noise_variance}
+        """{'method', hyperparameters..., 'noise_variance', 'dead_time'} (JSON-ready)."""
+        return {"method": self.method, **self.hyperparameters, "noise_variance": self.noise_variance,
+                "dead_time": self.dead_time}
 
 
 @dataclass(frozen=True)
@@ -203,13 +215,14 @@ def _stacked(trials, length: int) -> tuple[np.ndarray, np.ndarray, float, int]:
 def _ridge(R, b, yy, n, alpha: float) -> MarkovEstimate:
     m = b.size
     try:
-        factor = scipy.linalg.cho_factor(R + alpha * np.eye(m))
-        h = scipy.linalg.cho_solve(factor, b)
+        inverse = scipy.linalg.cho_solve(scipy.linalg.cho_factor(R + alpha * np.eye(m)), np.eye(m))
     except np.linalg.LinAlgError:
         raise ValueError(f"the inputs do not excite all {m} Markov parameters (rank-deficient regressor); "
                          "use regularisation='auto' or a ridge weight > 0") from None
-    residual = max(yy - 2 * h @ b + h @ R @ h, 0.0)
-    return MarkovEstimate(h, "ridge", {"weight": alpha}, float(residual / max(n - m, 1)), n)
+    h = inverse @ b
+    sigma2 = float(max(yy - 2 * h @ b + h @ R @ h, 0.0) / max(n - m, 1))
+    variance = sigma2 * np.einsum("ij,ji->i", inverse @ R, inverse)  # cov = sigma^2 A R A, A = (R + alpha I)^-1
+    return MarkovEstimate(h, np.sqrt(np.maximum(variance, 0.0)), "ridge", {"weight": alpha}, sigma2, n)
 
 
 # --- TC kernel, empirical Bayes ---------------------------------------------------------------------
@@ -285,10 +298,27 @@ def _tc(R, b, yy, n) -> MarkovEstimate:
         except ValueError:
             pass  # R singular: keep the regularised solution at the rounding floor
     gamma = np.exp(best["log_ratio"])
-    theta = best["s"] * (best["V"] @ (best["z"] / (best["mu"] + gamma)))  # posterior mean of the increments
-    h = np.cumsum(theta[::-1])[::-1]                                       # h = U w
+    FV = _upper_sum(best["s"][:, None] * best["V"])  # F V, F = U diag(s)
+    h = FV @ (best["z"] / (best["mu"] + gamma))        # posterior mean F (M + gamma I)^-1 F^T b
     sigma2 = ev.residual(best["log_ratio"], best["mu"], best["z"]) / n
-    return MarkovEstimate(h, "tc", {"decay": float(best["decay"]), "scale": float(sigma2 / gamma)}, float(sigma2), n)
+    std = np.sqrt(sigma2 * np.sum(FV * FV / (best["mu"] + gamma)[None, :], axis=1))  # sigma^2 F (M + gamma I)^-1 F^T
+    return MarkovEstimate(h, std, "tc", {"decay": float(best["decay"]), "scale": float(sigma2 / gamma)},
+                          float(sigma2), n)
+
+
+def _upper_sum(x: np.ndarray) -> np.ndarray:
+    """U x with U[i, k] = 1 for k >= i: sums from each row to the last."""
+    return np.cumsum(x[::-1], axis=0)[::-1]
+
+
+def _dead_time(est: MarkovEstimate, band: float = 3.0) -> MarkovEstimate:
+    """Zero the leading taps with |h| <= band * std (stopping at the first significant one)."""
+    significant = np.flatnonzero(np.abs(est.h) > band * est.std)
+    if significant.size == 0 or significant[0] == 0:
+        return est
+    h = est.h.copy()
+    h[: significant[0]] = 0.0
+    return replace(est, h=h, dead_time=int(significant[0]))
 
 
 # --- public API -----------------------------------------------------------------------------------
@@ -315,7 +345,7 @@ def estimate_markov(trials, length: int, regularisation="auto") -> MarkovEstimat
     trials = _check_trials(trials, length)
     weight = _regularisation(regularisation)
     R, b, yy, n = _stacked(trials, int(length))
-    return _tc(R, b, yy, n) if weight == "auto" else _ridge(R, b, yy, n, weight)
+    return _dead_time(_tc(R, b, yy, n) if weight == "auto" else _ridge(R, b, yy, n, weight))
 
 
 def vaf(y, y_hat) -> float:

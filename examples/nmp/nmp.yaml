@@ -14,10 +14,10 @@ input_limits: [-5.0, 5.0]       # [V]
 reference:
   file: ref.csv                 # t [s], r [rad]; relative to this file
 truth:
-  model:                        # 10 % more gain and the zero at 12 rad/s
+  model:                        # 10 % more gain and the zero at 12 rad/s: 2.2 (1 - s/12) / (same poles)
     type: transfer_function
     domain: continuous
-    num: [-44.0, 528.0]
-    den: [1.0, 45.0, 240.0]
+    num: [-36.666667, 440.0]
+    den: [1.0, 45.0, 200.0]
   noise_std: 1.0e-4             # [rad]
 units: {input: V, output: rad}

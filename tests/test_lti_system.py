@@ -189,6 +189,7 @@ def test_noise_impulse_response_needs_an_explicit_order():
     (lambda: DiscreteLTI.from_state_space(np.eye(2), [1, 0], [0, 1], 0, T), "model", "does not depend"),
     (lambda: DiscreteLTI.from_impulse_response([0.0, 0.0], T), "h", "zero"),
     (lambda: DiscreteLTI.from_impulse_response([[1.0]], T), "h", "1-D"),
+    (lambda: DiscreteLTI.from_impulse_response([0.0, 1.0, 0.5], T, order=0), "order", "positive integer"),
     (lambda: DiscreteLTI.from_transfer_function([1], [1, -0.5], T).lifted(1), "n_samples", "relative degree 1"),
 ])
 def test_bad_models_raise_model_error_naming_the_key(build, key, text):

@@ -207,8 +207,8 @@ class DiscreteLTI:
             raise ModelError("h", f"expected a non-empty 1-D sequence of finite numbers, got shape {h.shape}")
         if not np.any(h):
             raise ModelError("h", "all samples are zero: the output would not depend on the input")
-        if order is not None and (isinstance(order, bool) or not isinstance(order, numbers.Integral) or order < 0):
-            raise ModelError("order", f"expected a non-negative integer (ERA state order) or None, got {order!r}")
+        if order is not None and (isinstance(order, bool) or not isinstance(order, numbers.Integral) or order < 1):
+            raise ModelError("order", f"expected a positive integer (ERA state order) or None, got {order!r}")
         A, B, C, fit = _era_realisation(h, order)
         A, B, C, D = _with_delay(A, B, C, float(h[0]), delay)
         return cls(A, B, C, D, T, markov=np.concatenate([np.zeros(delay), h]), realisation_fit=fit)
@@ -480,7 +480,7 @@ def _era_realisation(h: np.ndarray, order: int | None):
     tail[0] = 0.0
     if not np.any(tail):
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), 0.0
-    wanted = MAX_REALISATION_ORDER if order is None else max(int(order), 1)
+    wanted = MAX_REALISATION_ORDER if order is None else int(order)
     y = np.concatenate([tail, np.zeros(max(0, 2 * wanted + 2 - tail.size))])
     scale = np.linalg.norm(y) / np.linalg.norm(h)
     if order is not None:

@@ -2,9 +2,11 @@
 
 Unit part: the FFT normal equations against the dense Toeplitz regressor, exact recovery of a
 known third-order system from noise-free data, held-out VAF with noise against the noise-limited
-bound, ERA realisation. Issue part: three noisy trials of a simulated truth written as a real MCAP
-bag (and as CSV), `ilc identify` as a subprocess, then norm-optimal ILC built on the identified file
-drives that truth to a >= 10x lower NRMSE within 15 trials. Bad input: exit code 2, one line.
+bound, TC regularisation against least squares, ERA realisation and its order chosen on held-out
+data. Issue part: three noisy trials of a simulated truth written as a real MCAP bag (and as CSV),
+`ilc identify` as a subprocess, then norm-optimal ILC built on the identified description file
+(loaded by ilc_core.description) drives that truth to a >= 10x lower NRMSE within 15 trials.
+Bad input: exit code 2 and one line on stderr.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import scipy.linalg
 import yaml
 from scipy.signal import cont2discrete, lfilter
 
-from ilc_core.identification import estimate_markov, normal_equations, realise, vaf
+from ilc_core.identification import choose_order, estimate_markov, normal_equations, realise, vaf
 
 # truth: K wb wn^2 / ((s + wb)(s^2 + 2 zeta wn s + wn^2)), a position axis [m/V], ZOH at 1 ms
 T = 1e-3
@@ -139,6 +141,14 @@ def test_era_realisation_reproduces_h(d0):
     np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(ss.A)), np.sort_complex(np.roots(den)), atol=1e-8)
 
 
+def test_choose_order_finds_the_third_order_on_held_out_data():
+    trials = noisy_trials(6, 0.05)
+    est = estimate_markov([(u, yn) for u, _, yn in trials[:2]], 150)
+    order, scores = choose_order(est.h, trials[2][0], trials[2][2], 1e-3, max_order=8)
+    assert order == 3 and sorted(scores) == list(range(1, 9))
+    assert scores[3] > scores[2] + 0.2  # a second-order model misses a pole
+
+
 # --- unit: bad input --------------------------------------------------------------------------------
 @pytest.mark.parametrize("trials, length, reg, match", [
     ([(np.ones(10), np.ones(10))], 20, "auto", "trial 0 has 10 samples, fewer than the 20"),
@@ -205,6 +215,7 @@ def recorded(tmp_path_factory):
         rows += [f"{k},{a!r},{b!r}" for a, b in zip(u.tolist(), y.tolist())]
     w.close()
     (directory / "trials.csv").write_text("\n".join(rows) + "\n")
+    np.save(directory / "ref.npy", r)
     return directory
 
 
@@ -222,15 +233,12 @@ def identify_json(*args) -> dict:
 
 def run_norm_optimal(model_file, trials: int) -> list[float]:
     """NRMSE of trials 0..trials-1 of norm-optimal ILC built on the identified file, run on the noisy truth."""
+    from ilc_core.description import load_description
     from ilc_core.laws.norm_optimal import NormOptimalLaw
-    from ilc_core.lti import DiscreteLTI
     from ilc_core.metrics import nrmse
-    from ilc_core.reference import load_reference
 
-    doc = yaml.safe_load(model_file.read_text())
-    block = doc["model"]
-    system = DiscreteLTI.from_state_space(block["A"], block["B"], block["C"], block["D"], doc["sample_time"])
-    r = load_reference(model_file.parent / doc["reference"]["file"])
+    plant = load_description(model_file)
+    r, system = plant.reference, plant.model
     law = NormOptimalLaw(r, system.lifted(r.size), weight_error=1.0, weight_input=0.0,
                          weight_change=1e-2 * system.dc_gain**2)
     num, den = truth_tf()
@@ -243,34 +251,45 @@ def run_norm_optimal(model_file, trials: int) -> list[float]:
     return out
 
 
-def test_identified_model_drives_norm_optimal_ilc_on_the_truth(recorded, tmp_path):
-    info = identify_json(recorded / "bag", "-o", tmp_path / "axis.yaml", "--order", "3")
-    assert info["model_type"] == "state_space" and info["order"] == 3 and info["length"] == N // 4
+@pytest.mark.parametrize("order", [["--order", 3], []], ids=["state_space", "impulse_response"])
+def test_identified_model_drives_norm_optimal_ilc_on_the_truth(recorded, tmp_path, order):
+    info = identify_json(recorded / "bag", "-o", tmp_path / "axis.yaml", *order)
+    assert info["model_type"] == ("state_space" if order else "impulse_response")
+    assert info["order"] == 3 and info["length"] == N // 4 and info["relative_degree"] == 1  # as the ZOH truth
     assert info["trials_used"] == [0, 1] and info["validation_trial"] == 2
-    assert info["vaf_percent"] > 99.0 and info["max_pole_abs"] < 1
+    noise_bound = 100 * (1 - NOISE_STD**2 / np.var(y_recorded(recorded, 2)))  # exact model's expected VAF
+    assert noise_bound - 0.1 < info["vaf_percent"] < noise_bound + 0.1
     doc = yaml.safe_load((tmp_path / "axis.yaml").read_text())
-    assert doc["name"] == "axis" and doc["sample_time"] == T and doc["model"]["domain"] == "discrete"
+    assert doc["name"] == "axis" and doc["sample_time"] == T and doc["reference"] == {"file": "axis_ref.csv"}
     np.testing.assert_array_equal(np.loadtxt(tmp_path / "axis_ref.csv"), min_jerk_reference())
-    poles = np.sort(np.abs(np.linalg.eigvals(np.array(doc["model"]["A"]))))
-    np.testing.assert_allclose(poles, np.sort(np.abs(np.roots(truth_tf()[1]))), rtol=0.02)
+    from ilc_core.description import load_description
+
+    poles = load_description(tmp_path / "axis.yaml").model.poles()  # state space, or h's ERA realisation
+    np.testing.assert_allclose(np.sort(np.abs(poles)), np.sort(np.abs(np.roots(truth_tf()[1]))), rtol=0.02)
     errors = run_norm_optimal(tmp_path / "axis.yaml", 15)
     assert errors[-1] <= errors[0] / 10, errors
+
+
+def y_recorded(recorded, trial: int) -> np.ndarray:
+    rows = np.loadtxt(recorded / "trials.csv", delimiter=",", skiprows=1)
+    return rows[rows[:, 0] == trial, 2]
 
 
 def test_csv_and_bag_give_the_same_impulse_response(recorded, tmp_path):
     from_bag = identify_json(recorded / "bag", "-o", tmp_path / "bag.yaml")
     from_csv = identify_json(recorded / "trials.csv", "-o", tmp_path / "csv.yaml", "--sample-time", T,
-                             "--input-unit", "V", "--output-unit", "m")
+                             "--input-unit", "V", "--output-unit", "m", "--reference", recorded / "ref.npy")
     for info in (from_bag, from_csv):
-        assert info["model_type"] == "impulse_response" and info["order"] is None
+        assert info["model_type"] == "impulse_response" and info["order"] == 3
         assert info["regularisation"]["method"] == "tc" and info["regularisation"]["dead_time"] == 1
     assert from_csv["vaf_percent"] == pytest.approx(from_bag["vaf_percent"], abs=1e-9)
     h_bag, h_csv = np.load(tmp_path / "bag_h.npy"), np.load(tmp_path / "csv_h.npy")
     np.testing.assert_allclose(h_csv, h_bag, rtol=1e-12, atol=1e-18)  # CSV holds the same samples (repr)
     np.testing.assert_allclose(h_bag, impulse(*truth_tf(), N // 4), rtol=0, atol=0.02 * np.abs(h_bag).max())
     doc = yaml.safe_load((tmp_path / "csv.yaml").read_text())
-    assert doc["model"] == {"type": "impulse_response", "domain": "discrete", "file": "csv_h.npy"}
-    assert doc["units"] == {"input": "V", "output": "m"} and "reference" not in doc  # the CSV has no reference
+    assert doc["model"] == {"type": "impulse_response", "file": "csv_h.npy", "order": 3}
+    assert doc["units"] == {"input": "V", "output": "m"} and doc["reference"] == {"file": "csv_ref.csv"}
+    np.testing.assert_array_equal(np.loadtxt(tmp_path / "csv_ref.csv"), min_jerk_reference())
 
 
 def test_validation_trial_and_length_options(recorded, tmp_path):
@@ -279,7 +298,7 @@ def test_validation_trial_and_length_options(recorded, tmp_path):
     assert np.load(tmp_path / "m_h.npy").shape == (60,)
     code, out, err = ilc(recorded / "bag", "-o", tmp_path / "t.yaml", "--order", 3)
     assert code == 0, err
-    assert "VAF on trial 2" in out and "state space of order 3" in out
+    assert "VAF on trial 2" in out and "state space of order 3" in out and "dead time 1" in out
 
 
 def one_line_error(*args) -> str:
@@ -330,10 +349,42 @@ def test_bad_csv_and_options_one_line_errors(recorded, tmp_path):
     assert "needs at least 2" in one_line_error(tmp_path / "one.csv", "-o", out, "--sample-time", T)
     (tmp_path / "nan.csv").write_text("trial,u,y\n0,1,2\n0,x,3\n")
     assert "row 3 column u is not a number" in one_line_error(tmp_path / "nan.csv", "-o", out, "--sample-time", T)
+    (tmp_path / "inf.csv").write_text("trial,u,y\n0,1,2\n0,1,3\n1,1,inf\n1,2,2\n")
+    assert "trial 1: the output has 1 non-finite sample(s), first at k=0" in one_line_error(
+        tmp_path / "inf.csv", "-o", out, "--sample-time", T)
     (tmp_path / "cols.csv").write_text("a,b\n1,2\n")
     assert "must name the columns u and y" in one_line_error(tmp_path / "cols.csv", "-o", out, "--sample-time", T)
     assert "--sample-time" in one_line_error(recorded / "trials.csv", "-o", out)  # no t column
+    assert "give --reference" in one_line_error(recorded / "trials.csv", "-o", out, "--sample-time", T)
     assert "--order 80" in one_line_error(recorded / "bag", "-o", out, "--order", 80)
     assert "--length 900 exceeds" in one_line_error(recorded / "bag", "-o", out, "--length", 900)
     assert "--regularisation" in one_line_error(recorded / "bag", "-o", out, "--regularisation", "gcv")
     assert not out.exists()
+
+
+def test_plant_choice_in_a_bag_with_two_plants(tmp_path):
+    from ilc_topics.validation import to_array
+    from rclpy.serialization import serialize_message
+
+    from ilc_msgs.msg import Trial
+    from ilc_nodes.bag import BagWriter
+
+    num, den = discrete3()
+    rng = np.random.default_rng(9)
+    w = BagWriter(tmp_path / "bag")
+    for plant, gain in (("left", 1.0), ("right", -2.0)):
+        cid = w.add_topic(f"/{plant}/trial", "ilc_msgs/msg/Trial")
+        for k in range(3):
+            u = rng.standard_normal(200)
+            m = Trial()
+            m.plant, m.trial, m.sample_time = plant, k, 0.01
+            m.reference, m.input = to_array(np.zeros(200)), to_array(u)
+            m.output = to_array(gain * lfilter(num, den, u) + 1e-3 * rng.standard_normal(200))
+            w.write(cid, serialize_message(m), 10**9 * (k + 1))
+    w.close()
+    err = one_line_error(tmp_path / "bag", "-o", tmp_path / "m.yaml")
+    assert "several plants (left on /left/trial, right on /right/trial): choose one with --plant" in err
+    assert "no trials of plant 'up'" in one_line_error(tmp_path / "bag", "-o", tmp_path / "m.yaml", "--plant", "up")
+    info = identify_json(tmp_path / "bag", "-o", tmp_path / "m.yaml", "--plant", "right", "--length", 40)
+    assert info["name"] == "right" and info["sample_time"] == 0.01 and info["vaf_percent"] > 99.9
+    np.testing.assert_allclose(np.load(tmp_path / "m_h.npy"), -2 * impulse(num, den, 40), atol=0.01)

@@ -388,3 +388,25 @@ def realise(h, order: int, sample_time: float) -> StateSpaceModel:
         raise ValueError(f"the Markov parameters have numerical rank below {order}: lower the order") from None
     return StateSpaceModel(r.A, r.B[:, None].copy(), r.C[None, :].copy(), float(h[0]), float(sample_time),
                            r.singular_values)
+
+
+def choose_order(h, u, y, sample_time: float, max_order: int = 20, tolerance: float = 0.1) -> tuple[int, dict]:
+    """The smallest ERA order whose realisation's VAF on a held-out trial (u, y) is within ``tolerance``
+    percentage points of the best order up to ``max_order``.
+
+    Returns
+    -------
+    (order, {order: VAF [%]}) over the orders tried (those the Markov parameters allow).
+    """
+    h = np.asarray(h, dtype=np.float64)
+    scores = {}
+    for n in range(1, min(int(max_order), (h.size - 2) // 2) + 1):
+        try:
+            scores[n] = vaf(y, realise(h, n, sample_time).predict(u))
+        except ValueError:  # rank of the Hankel matrix reached
+            break
+    if not scores:
+        raise ValueError(f"{h.size} Markov parameters are too few for a state-space realisation (need 4)")
+    best = max(scores.values())
+    return min(n for n, v in scores.items() if v >= best - tolerance), scores
+

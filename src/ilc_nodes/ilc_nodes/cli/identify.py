@@ -8,8 +8,11 @@ one bag) or a CSV file with a header naming the columns ``u`` and ``y`` (or ``in
 The Markov parameters are estimated on every trial but the validation one (ilc_core.identification:
 TC-kernel regularised least squares by default) and, with --order, realised by ERA. The model
 written is the one fitted without the validation trial, so the VAF reported is that model's.
-Output: a plant description file (``type: impulse_response`` with ``<stem>_h.npy`` beside it, or
-``type: state_space``) and, when the source has a reference, ``<stem>_ref.csv``.
+Output: a plant description file (ilc_core.description.dump_description, so it loads back) with
+``type: state_space`` (--order) or ``type: impulse_response``, ``file: <stem>_h.npy`` and the ERA
+``order`` whose realisation scores best on the validation trial (state-space laws need one; the
+noisy h is never reproduced to the loader's automatic 1e-6), and ``reference: {file: <stem>_ref.csv}``
+(the recorded reference, the CSV's reference column or --reference).
 """
 
 from __future__ import annotations
@@ -47,6 +50,9 @@ def register(sub) -> None:
     p.add_argument("--plant", default=None, help="plant name or Trial topic in a bag with several")
     p.add_argument("--sample-time", type=float, default=None, metavar="T",
                    help="sample time [s] of a CSV source (default: from its t column)")
+    p.add_argument("--reference", default=None, metavar="FILE",
+                   help="reference for the description file (.csv/.npy), instead of the recorded one; "
+                        "needed for a CSV without a reference column")
     p.add_argument("--regularisation", default="auto", metavar="auto|WEIGHT",
                    help="'auto' (TC kernel, marginal likelihood; default) or a ridge weight >= 0 (0 = least squares)")
     p.add_argument("--input-unit", default=None, help="input unit for the file's units block, e.g. V")
@@ -201,7 +207,8 @@ def read_source(source: str, plant: str | None, sample_time: float | None) -> Re
 
 
 # --- identification -------------------------------------------------------------------------------
-def _split(rec: Recording, validation: int | None):
+def split_trials(rec: Recording, validation: int | None):
+    """(fitting trials [(index, u, y)], held-out (u, y), held-out index); CommandError for < 2 trials."""
     indices = [k for k, _, _ in rec.trials]
     if len(indices) < 2:
         raise CommandError(f"the source holds {len(indices)} trial(s): identification needs at least 2 "
@@ -209,6 +216,13 @@ def _split(rec: Recording, validation: int | None):
     held = indices[-1] if validation is None else validation
     if held not in indices:
         raise CommandError(f"--validation {held}: no such trial (the source has {_ranges(indices)})")
+    for k, u, y in rec.trials:
+        if u.size != y.size:
+            raise CommandError(f"trial {k}: the input has {u.size} samples and the output {y.size}")
+        for name, x in (("input", u), ("output", y)):
+            bad = np.flatnonzero(~np.isfinite(x))
+            if bad.size:
+                raise CommandError(f"trial {k}: the {name} has {bad.size} non-finite sample(s), first at k={bad[0]}")
     fit = [(k, u, y) for k, u, y in rec.trials if k != held]
     return fit, next((u, y) for k, u, y in rec.trials if k == held), held
 
@@ -227,12 +241,15 @@ def _regularisation(text: str):
         raise CommandError(f"--regularisation must be 'auto' or a number >= 0, got {text!r}") from None
 
 
-def identify(rec: Recording, length: int | None, order: int | None, validation: int | None,
-             regularisation="auto") -> dict:
-    """Fit on every trial but the validation one; {'estimate', 'model' (None without order), 'vaf', ...}."""
-    from ilc_core.identification import estimate_markov, realise, vaf
+def identify(split, sample_time: float, length: int | None, order: int | None, regularisation="auto") -> dict:
+    """Fit on the fitting trials of ``split`` (``split_trials``), score on the held-out one.
 
-    fit, (u_val, y_val), held = _split(rec, validation)
+    Returns {'estimate', 'model' (state space with --order, else None), 'order' (given, or chosen by
+    held-out VAF for the impulse response's realisation), 'vaf' [%], 'fit' (indices), 'validation'}.
+    """
+    from ilc_core.identification import choose_order, estimate_markov, realise, vaf
+
+    fit, (u_val, y_val), held = split
     shortest = min(u.size for _, u, _ in fit)
     m = min(shortest // 4, DEFAULT_MAX_LENGTH) if length is None else length
     if m < 1:
@@ -246,55 +263,59 @@ def identify(rec: Recording, length: int | None, order: int | None, validation: 
         except ValueError as exc:
             raise CommandError(str(exc)) from exc
     model = None
-    if order is not None:
-        try:
-            model = realise(est.h, order, rec.sample_time)
-        except ValueError as exc:
-            raise CommandError(f"--order {order}: {exc}") from exc
     try:
-        score = vaf(y_val, (model or est).predict(u_val))
+        if order is not None:
+            try:
+                model = realise(est.h, order, sample_time)
+            except ValueError as exc:
+                raise CommandError(f"--order {order}: {exc}") from exc
+            score = vaf(y_val, model.predict(u_val))
+        else:
+            score = vaf(y_val, est.predict(u_val))
+            order = choose_order(est.h, u_val, y_val, sample_time)[0]
     except ValueError as exc:
         raise CommandError(f"validation trial {held}: {exc}") from exc
-    return {"estimate": est, "model": model, "vaf": score, "fit": [k for k, _, _ in fit], "validation": held}
+    return {"estimate": est, "model": model, "order": order, "vaf": score, "fit": [k for k, _, _ in fit],
+            "validation": held}
 
 
 # --- output ---------------------------------------------------------------------------------------
-def _model_block(result: dict, stem: str, directory: pathlib.Path) -> tuple[dict, dict]:
-    """(the description's model block, files written)."""
-    model = result["model"]
+def reference_for(rec: Recording, reference: str | None) -> np.ndarray:
+    """The reference of the description file: --reference FILE, else the recorded one."""
+    from ilc_core.reference import load_reference
+
+    if reference is not None:
+        try:
+            return load_reference(reference)
+        except (OSError, ValueError) as exc:
+            raise CommandError(f"--reference: {exc}") from exc
+    if rec.reference is None:
+        raise CommandError("the source has no reference (a CSV without a reference column) and a description "
+                           "file needs one: give --reference FILE (.csv or .npy)")
+    return rec.reference
+
+
+def write_description(output: pathlib.Path, rec: Recording, result: dict, reference: np.ndarray,
+                      units: dict | None):
+    """Write the plant description file with its .npy / reference files; ({role: path}, loaded description)."""
+    from ilc_core.description import DescriptionError, dump_description
+
+    stem, model = output.stem, result["model"]
+    files = {"model": output, "reference": output.parent / f"{stem}_ref.csv"}
+    arrays = {files["reference"].name: reference}
     if model is None:
-        h_file = directory / f"{stem}_h.npy"
-        np.save(h_file, result["estimate"].h)
-        return {"type": "impulse_response", "domain": "discrete", "file": h_file.name}, {"impulse_response": h_file}
-    return {"type": "state_space", "domain": "discrete", "A": model.A.tolist(), "B": model.B.tolist(),
-            "C": model.C.tolist(), "D": [[model.D]]}, {}
-
-
-def write_description(output: pathlib.Path, rec: Recording, result: dict, source: str,
-                      units: dict | None) -> dict:
-    """Write the plant description file (and its .npy / reference files); returns {role: path}."""
-    import yaml
-
+        files["impulse_response"] = output.parent / f"{stem}_h.npy"
+        arrays[files["impulse_response"].name] = result["estimate"].h
+        block = {"type": "impulse_response", "file": files["impulse_response"].name, "order": result["order"]}
+    else:
+        block = {"type": "state_space", "domain": "discrete", "A": model.A, "B": model.B, "C": model.C, "D": model.D}
     output.parent.mkdir(parents=True, exist_ok=True)
-    stem = output.stem
-    block, files = _model_block(result, stem, output.parent)
-    doc = {"name": rec.name, "sample_time": rec.sample_time, "model": block}
-    if rec.reference is not None:
-        ref_file = output.parent / f"{stem}_ref.csv"
-        with open(ref_file, "w") as fh:
-            fh.write("# reference r(k) recorded with the identification trials, one sample per line\n")
-            fh.writelines(f"{x!r}\n" for x in rec.reference.tolist())
-        doc["reference"] = {"file": ref_file.name}
-        files["reference"] = ref_file
-    if units:
-        doc["units"] = units
-    est = result["estimate"]
-    kind = f"order-{result['model'].order} ERA realisation of " if result["model"] is not None else ""
-    header = (f"# identified by `ilc identify` from {source}: {kind}{est.length} Markov parameters ({est.method}),\n"
-              f"# fitted on trials {', '.join(map(str, result['fit']))}; "
-              f"VAF {result['vaf']:.2f} % on trial {result['validation']}\n")
-    output.write_text(header + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
-    return {"model": output, **files}
+    try:
+        loaded = dump_description(output, rec.name, rec.sample_time, block, {"file": files["reference"].name},
+                                  units=units, arrays=arrays)
+    except (DescriptionError, OSError) as exc:
+        raise CommandError(f"cannot write the description: {exc}") from exc
+    return files, loaded
 
 
 def _table(obj: dict) -> str:
@@ -304,9 +325,9 @@ def _table(obj: dict) -> str:
              f"  {obj['length']} Markov parameters, regularisation {reg['method']}"
              + (f" (decay {reg['decay']:.4g})" if reg["method"] == "tc" else f" (weight {reg['weight']:.3g})")
              + f", noise std {np.sqrt(reg['noise_variance']):.3g}, dead time {reg['dead_time']} sample(s)"]
-    if obj["order"] is not None:
-        lines.append(f"  state space of order {obj['order']}, largest |pole| {obj['max_pole_abs']:.4f}"
-                     + ("  WARNING: unstable realisation" if obj["max_pole_abs"] >= 1 else ""))
+    kind = "state space" if obj["model_type"] == "state_space" else "ERA realisation (for state-space laws)"
+    lines.append(f"  {kind} of order {obj['order']}, largest |pole| {obj['max_pole_abs']:.4f}"
+                 + ("  WARNING: unstable realisation" if obj["max_pole_abs"] >= 1 else ""))
     lines.append(f"  VAF on trial {obj['validation_trial']}: {obj['vaf_percent']:.2f} %")
     lines.append("wrote " + ", ".join(obj["files"].values()))
     return "\n".join(lines)
@@ -317,12 +338,15 @@ def run(args) -> None:
     regularisation = _regularisation(args.regularisation)
     with _progress(f"reading {args.source}"):
         rec = read_source(args.source, args.plant, args.sample_time)
-    result = identify(rec, args.length, args.order, args.validation, regularisation)
-    files = write_description(pathlib.Path(args.output), rec, result, args.source, units or None)
-    model = result["model"]
-    emit({"output": str(args.output), "name": rec.name, "model_type": "impulse_response" if model is None
-          else "state_space", "length": result["estimate"].length, "order": None if model is None else model.order,
-          "vaf_percent": result["vaf"], "trials_used": result["fit"], "validation_trial": result["validation"],
+    split = split_trials(rec, args.validation)
+    reference = reference_for(rec, args.reference)
+    result = identify(split, rec.sample_time, args.length, args.order, regularisation)
+    files, description = write_description(pathlib.Path(args.output), rec, result, reference, units or None)
+    system = description.model  # as a learner will load it
+    emit({"output": str(args.output), "name": rec.name,
+          "model_type": "impulse_response" if result["model"] is None else "state_space",
+          "length": result["estimate"].length, "order": result["order"], "vaf_percent": result["vaf"],
+          "trials_used": result["fit"], "validation_trial": result["validation"],
           "regularisation": result["estimate"].summary(), "sample_time": rec.sample_time,
-          "max_pole_abs": None if model is None else float(np.max(np.abs(np.linalg.eigvals(model.A)))),
+          "relative_degree": system.relative_degree, "max_pole_abs": float(np.max(np.abs(system.poles()))),
           "files": {k: str(v) for k, v in files.items()}}, args.json, _table)

@@ -18,12 +18,13 @@ Regularisation (Tikhonov):
   Automatica 48(8), 2012: prior h ~ N(0, c K), K[i, j] = lambda^max(i, j) (a stable, smooth impulse
   response decaying like lambda^k); h is the posterior mean h = (R + sigma^2 / c K^-1)^-1 b, and
   (c, lambda, sigma^2) maximise the marginal likelihood of the measured outputs. sigma^2 is
-  profiled out analytically, c / sigma^2 and lambda are searched (grid, then Brent), all in m x m
-  form: per lambda one symmetric eigendecomposition, O(m^3) (about 15 of them). The noise level is learnt from the
-  data, so the weight follows the noise without user tuning (the reason to prefer it over a fixed
-  ridge weight or generalised cross-validation, which assumes no prior decay). Data that are
-  noise-free to rounding (the regularised residual reaches eps y^T y) have their evidence maximum at
-  sigma^2 -> 0, the least-squares limit: that is returned (reported as ridge, weight 0) when R is regular.
+  profiled out analytically, sigma^2 / c and lambda are searched (grid, then Brent), all in m x m
+  form: per lambda one symmetric eigendecomposition, O(m^3) (about 15 of them). The noise level is
+  learnt from the data, so the weight follows the noise without user tuning; the prior knows that
+  a stable response decays, which ridge (an identity prior, however its weight is chosen, e.g. by
+  generalised cross-validation) does not. Data that are noise-free to rounding (the regularised
+  residual reaches eps y^T y) have their evidence maximum at sigma^2 -> 0, the least-squares limit:
+  that is returned (reported as ridge, weight 0) when R is regular.
 
 Dead time: the leading taps that are indistinguishable from zero (|h(i)| <= 3 std(i), the 99.7 %
 band of their posterior / least-squares standard deviation) are set to exactly zero, so that the
@@ -31,7 +32,8 @@ model's relative degree is the plant's and not 0 by noise (laws shift by it). Th
 first significant tap; when no tap is significant nothing is zeroed.
 
 The state-space realisation (``realise``) reuses the project's ERA (``ilc_core.pulse.era``), whose
-convention is strictly proper (y(0) = 0): h(0) goes into D.
+convention is strictly proper (y(0) = 0): h(0) goes into D. ``choose_order`` picks the smallest
+order whose realisation predicts a held-out trial (nearly) as well as the best one.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ from ilc_core.pulse.era import era, pulse_response
 _EPS = np.finfo(np.float64).eps
 # search range of the TC decay: x = log10(1 - lambda), lambda from 0.11 to 0.9999
 _DECAY_GRID = np.linspace(-4.0, -0.05, 8)
-_RATIO_DECADES = (-16.0, 8.0)  # sigma^2 / c relative to the largest prior-weighted data eigenvalue
+_RATIO_DECADES = (-16.0, 8.0)  # sigma^2 / c searched over these decades around the largest eigenvalue of F^T R F
 
 
 @dataclass(frozen=True)
@@ -240,7 +242,7 @@ class _TcEvidence:
 
     With F = U diag(s) (K = F F^T), M = F^T R F = s (U^T R U) s, z = V^T F^T b (M = V diag(mu) V^T) and
     gamma = sigma^2 / c:  Q = y^T y - sum z^2 / (mu + gamma) (the regularised residual),
-    log det(I + Phi K Phi^T c / sigma^2) = sum log(1 + mu / gamma), sigma^2 = Q / N, and
+    log det(I + c Phi K Phi^T / sigma^2) = sum log(1 + mu / gamma), sigma^2 = Q / N, and
     -2 log L = N log(Q / N) + sum log(1 + mu / gamma) + const.
     The best point seen so far is kept (``best``), so the winner needs no second decomposition.
     """

@@ -85,3 +85,12 @@ def test_environment_keeps_discovery_on_localhost():
     assert out.stdout.strip() == "LOCALHOST"
     for f in (ROOT / ".ci" / "run", ROOT / "Makefile"):
         assert "ROS_AUTOMATIC_DISCOVERY_RANGE" in f.read_text()
+
+
+def test_a_learner_on_a_description_file_never_loads_the_simulators():
+    code = ("import sys\n"
+            "from ilc_nodes.learning import LearnerCore, load_problem\n"
+            f"core = LearnerCore(load_problem(model_file='{ROOT}/examples/axis3/axis.yaml'))\n"
+            "print(core.model, core.law_name, 'sim_plants' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["axis3", "norm-optimal", "False"]

@@ -50,7 +50,8 @@ class LearnerNode(Node):
                                 growth_tolerance=float(p("guard_growth", 1.0).value),
                                 converge_tolerance=float(p("converge_tolerance", 1e-3).value),
                                 enabled=bool(p("divergence_guard", True).value))
-        self.core = LearnerCore(load_problem(model, model_file), law, options, reference_file=p("reference_file", "").value,
+        self.core = LearnerCore(load_problem(model, model_file), law, options,
+                                reference_file=p("reference_file", "").value,
                                 max_input=float(p("max_input", math.inf).value), supervisor=supervisor,
                                 state_file=p("state_file", "").value)
         self.sample_time = float(self.core.setup.sample_time)

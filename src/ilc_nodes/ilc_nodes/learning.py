@@ -21,8 +21,8 @@ from ilc_topics.validation import trial_problem
 from ilc_core.law import LawError
 from ilc_core.metrics import trial_metrics
 from ilc_core.persist import load_state, save_state
+from ilc_core.problem import ControlProblem
 from ilc_core.supervisor import STATE_HELD, Supervisor
-from sim_plants.registry import get_setup
 
 log = logging.getLogger(__name__)
 

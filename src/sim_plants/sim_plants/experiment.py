@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from ilc_core.law import Law
 from ilc_core.metrics import trial_metrics
-from sim_plants.plant import Plant
+from sim_plants.plant import Plant, PlantSetup
 from sim_plants.registry import get_setup
 
 
@@ -42,7 +44,8 @@ def run_trials(truth: Plant, learner: Law, reference, trials: int) -> dict:
             result = truth.run_trial(u)
         except ValueError as exc:
             raise _stopped(exc, f"trial {j} of {truth.name}", learner, rows) from exc
-        rows.append({"trial": j, **trial_metrics(reference, result.output)})
+        rows.append({"trial": j, **trial_metrics(reference, result.output),
+                     "max_abs_input": float(np.max(np.abs(result.input)))})
         t0 = time.perf_counter()
         try:
             u = learner.update(result.input, result.output)
@@ -52,11 +55,17 @@ def run_trials(truth: Plant, learner: Law, reference, trials: int) -> dict:
     return {"law": learner.name, "trials": rows, "update_seconds": update_seconds}
 
 
-def run_experiment(plant: str, law: str, trials: int, seed: int = 0, model_error=None,
+def run_experiment(plant: str | PlantSetup, law: str, trials: int, seed: int = 0, model_error=None,
                    reference_path=None, options: dict | None = None) -> dict:
-    """The JSON object of `./ilc experiment`: {"plant", "law", "seed", "trials", "update_seconds", ...}."""
-    setup = get_setup(plant)
+    """The JSON object of `./ilc experiment`: {"plant", "law", "seed", "trials", "update_seconds", ...}.
+
+    ``plant`` is a built-in plant's name or a setup (e.g. sim_plants.described.DescribedSetup of a file).
+    """
+    setup = get_setup(plant) if isinstance(plant, str) else plant
     setup.check_law(law)
     result = setup.run_experiment(law, trials, seed=seed, model_error=model_error,
                                   reference_path=reference_path, options=options)
-    return {"plant": plant, **result, "law": law, "seed": seed}
+    out = {"plant": setup.name, **result, "law": law, "seed": seed}
+    if any(setup.units.values()):
+        out["units"] = dict(setup.units)
+    return out

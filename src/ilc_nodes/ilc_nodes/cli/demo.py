@@ -24,13 +24,42 @@ def default_plant() -> str:
 
 
 def plan(plant: str) -> list[dict]:
-    """One entry per plant process: label, executable, namespace, plant parameters, learner model."""
+    """One entry per plant process: label, executable, namespace, plant parameters, learner parameters."""
     if plant == "murd":
         return [{"label": f"murd/{a}", "exe": "murd", "ns": f"/murd/{a}", "params": {"axis": a},
-                 "model": f"murd-{a}"} for a in "xyz"]
+                 "learner": {"model": f"murd-{a}"}} for a in "xyz"]
     exe = {"printhead": "printhead", "ejet": "ejet", "inkjet": "inkjet_channel"}.get(plant, "plant")
     params = {} if exe != "plant" else {"plant": plant}
-    return [{"label": plant, "exe": exe, "ns": f"/{plant}", "params": params, "model": plant}]
+    return [{"label": plant, "exe": exe, "ns": f"/{plant}", "params": params, "learner": {"model": plant}}]
+
+
+def file_plan(name: str, model_file: pathlib.Path) -> list[dict]:
+    """The generic plant node simulating a description file's truth, and a learner on the same file."""
+    path = str(model_file.resolve())
+    return [{"label": name, "exe": "plant", "ns": f"/{name}", "params": {"model_file": path},
+             "learner": {"model_file": path}}]
+
+
+def problems(args) -> tuple[str, list[dict], list]:
+    """(plant label, process plan, the setup of each entry) for --plant or --model-file; CommandError if unknown."""
+    from sim_plants.registry import PLANTS, get_setup
+
+    if args.model_file:
+        if args.plant:
+            raise CommandError("give either --plant or --model-file, not both")
+        from sim_plants.described.setup import DescribedSetup
+
+        try:
+            setup = DescribedSetup(args.model_file)
+        except (ValueError, OSError) as exc:
+            raise CommandError(str(exc)) from exc
+        return setup.name, file_plan(setup.name, pathlib.Path(args.model_file)), [setup]
+    plant = args.plant or default_plant()
+    entries = plan(plant)
+    for e in entries:
+        if e["learner"]["model"] not in PLANTS:
+            raise CommandError(f"plant {e['learner']['model']!r} is not available; known: {', '.join(sorted(PLANTS))}")
+    return plant, entries, [get_setup(e["learner"]["model"]) for e in entries]
 
 
 def register(sub):
@@ -41,6 +70,9 @@ def register(sub):
     p.add_argument("--plant", default=None,
                    help="printhead | ejet | murd | inkjet | lag | any registered plant (default printhead, "
                         "or lag while printhead is not available)")
+    p.add_argument("--model-file", default=None, metavar="FILE.yaml",
+                   help="a plant description file (docs/your_machine.md): the generic plant node simulates its "
+                        "truth, the learner learns on its model")
     p.add_argument("--law", default="", help="learning law (default: the plant's default law)")
     p.add_argument("--trials", type=int, default=10, help="number of trials K (default 10)")
     p.add_argument("--log", default=None, help="log directory (default logs/demo_<plant>_<UTC time>)")
@@ -58,19 +90,14 @@ def register(sub):
 
 def run(args):
     from ilc_nodes.graph import Graph, local_env, ros_args
-    from sim_plants.registry import PLANTS, get_setup
 
-    plant = args.plant or default_plant()
-    entries = plan(plant)
-    for e in entries:
-        if e["model"] not in PLANTS:
-            raise CommandError(f"plant {e['model']!r} is not available; known: {', '.join(sorted(PLANTS))}")
+    plant, entries, setups = problems(args)
     if args.trials < 1:
         raise CommandError("--trials must be >= 1")
-    law = args.law or get_setup(entries[0]["model"]).default_law
-    for e in entries:
+    law = args.law or setups[0].default_law
+    for setup in setups:
         try:
-            get_setup(e["model"]).check_law(law)
+            setup.check_law(law)
         except ValueError as exc:
             raise CommandError(str(exc)) from exc
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d_%H%M%S")
@@ -113,7 +140,7 @@ def run(args):
             graph.start("pulse_server", "pulse_server", ros_args())
         for e in entries:
             graph.start(f"learner {e['label']}", "learner", ros_args(e["ns"], {
-                "model": e["model"], "law": law, "law_options": args.law_options,
+                **e["learner"], "law": law, "law_options": args.law_options,
                 "state_file": str(log_dir / f"learner_{e['label'].replace('/', '_')}.npz")}))
         deadline = time.monotonic() + timeout
         failure = ""

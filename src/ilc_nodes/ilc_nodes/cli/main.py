@@ -6,7 +6,7 @@ import argparse
 import importlib.util
 import sys
 
-from ilc_nodes.cli import demo, experiment, log, run
+from ilc_nodes.cli import demo, experiment, identify, log, model, run
 from ilc_nodes.cli.common import CommandError, not_built
 
 DESCRIPTION = """\
@@ -14,10 +14,13 @@ ilc-ros command line: offline experiments, pulse design, the ROS demo graph, nod
 
 commands:
   experiment PLANT --law LAW --trials K   offline run of a plant's truth model with a law
+  experiment --model-file FILE.yaml ...   the same for a plant description file (docs/your_machine.md)
+  model check FILE.yaml                   poles, zeros, relative degree, applicable laws, Bode plot
+  identify SOURCE -o model.yaml           a model from recorded trials (bag or CSV of u,y)
   pulse design|request|sweep              robust actuation pulses for the inkjet channel
   demo                                    start plant, learner, pulse server and logger
   run NODE [--ros-args ...]               start one node (the local `ros2 run`)
-  log info|replay|export|plot PATH        inspect, republish, export, plot MCAP trial logs
+  log info|replay|export|plot|reindex PATH  inspect, republish, export, plot, repair MCAP trial logs
 """
 
 
@@ -26,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     experiment.register(sub)
+    model.register(sub)
     if importlib.util.find_spec("ilc_nodes.cli.pulse") is not None:
         from ilc_nodes.cli import pulse
 
@@ -37,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.register(sub)
     run.register(sub)
     log.register(sub)
+    identify.register(sub)
     return parser
 
 

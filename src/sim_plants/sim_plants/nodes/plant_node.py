@@ -6,7 +6,8 @@ plant's initial input, zeros or the start-up pulse, feedforward_trial = -1). Fee
 does not fit the plant (wrong plant name / length / sample time, non-finite samples) is
 rejected with a logged reason and never applied.
 
-Parameters: plant, seed, model_error (NaN = the plant's documented value), reference_file,
+Parameters: plant (a built-in plant) or model_file (a plant description file: its truth block is
+simulated, docs/your_machine.md), seed, model_error (NaN = the plant's documented value), reference_file,
 n_trials (0 = until stopped), feedforward_timeout [s], trial_period [s] (0 = as fast as
 feedforward arrives), wait_for_subscribers (start trial 0 once `trial` has that many
 subscribers), input_min / input_max (NaN = the plant's limits); the murd main adds axis
@@ -50,6 +51,7 @@ class PlantNode(Node):
             if axis not in ("x", "y", "z"):
                 raise ValueError(f"axis must be x, y or z, got {axis!r}")
             plant = f"{plant}-{axis}"
+        model_file = p("model_file", "").value
         self.seed = int(p("seed", 0).value)
         model_error = float(p("model_error", math.nan).value)
         reference_file = p("reference_file", "").value
@@ -66,7 +68,13 @@ class PlantNode(Node):
             self.pulse_service = p("pulse_service", "/design_pulse").value
             self.pulse_timeout = float(p("pulse_timeout", 120.0).value)
 
-        self.setup = get_setup(plant)
+        if model_file:
+            from sim_plants.described.setup import DescribedSetup
+
+            self.setup = DescribedSetup(model_file)
+        else:
+            self.setup = get_setup(plant)
+        plant = self.setup.name if model_file else plant
         self.plant = plant
         self.reference = self.setup.reference(reference_file or None)
         self.truth = self.setup.truth(self.reference, seed=self.seed,

@@ -94,7 +94,9 @@ def test_docs_your_machine_commands_run_as_written(tmp_path, ros_env):
     lines = sh_lines(ROOT / "docs" / "your_machine.md")
     assert any(line.startswith("./ilc run learner") for line in lines)
     outputs = run_lines(lines, cwd, ros_env)
-    learner_log = next(cwd.glob("background_*.log"))
-    assert "model_file" in lines[[i for i, x in enumerate(lines) if x.startswith("./ilc run learner")][0]]
-    assert "learner" in learner_log.read_text()
+    learner = [i for i, x in enumerate(lines) if x.startswith("./ilc run learner")][0]
+    plant = [i for i, x in enumerate(lines) if x.startswith("./ilc run plant")][0]
+    assert "learner: model axis3" in (cwd / f"background_{learner}.log").read_text()
+    plant_log = (cwd / f"background_{plant}.log").read_text()
+    assert "10 trials done" in plant_log and "stale" not in plant_log, plant_log
     assert json.loads(outputs[-1])["vaf_percent"] > 90

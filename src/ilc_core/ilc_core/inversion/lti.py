@@ -6,6 +6,11 @@ the inverse driven by the lifted output y_l(k) = y(k+mu) is
     x(k+1) = Abar x(k) + Bbar y_l(k),   u(k) = Cbar x(k) + Dbar y_l(k),
     d = C A^(mu-1) B,  Abar = A - B C A^mu / d,  Bbar = B / d,  Cbar = -C A^mu / d,  Dbar = 1 / d.
 
+A biproper model y = C x + D u with D != 0 has relative degree 0 and inverts the same way with
+y_l = y, u = (y - C x) / D (beyond the dissertation, which has D = 0):
+
+    d = D,  Abar = A - B C / D,  Bbar = B / D,  Cbar = -C / D,  Dbar = 1 / D,  mu = 0.
+
 Decoupled by :func:`dichotomy`, the stable modes run forward from x_s(0) = 0 and the
 unstable modes backward from a zero terminal (eq. 4.40-4.42). The map is linear, so
 ``jvp`` is the map itself; all products are O(n) recursions.
@@ -20,13 +25,16 @@ from ilc_core.nonlinear.lifted import LiftedMap
 from ilc_core.nonlinear.lifting import Lifting, RelativeDegreeError
 
 
-def lti_inverse_system(A, B, C, tol: float = 1e-12):
-    """(Abar, Bbar, Cbar, Dbar, mu) of the inverse of a SISO (A, B, C) system (D = 0).
+def lti_inverse_system(A, B, C, D: float = 0.0, tol: float = 1e-12):
+    """(Abar, Bbar, Cbar, Dbar, mu) of the inverse of a SISO (A, B, C, D) system.
+
+    D counts as nonzero (mu = 0) when |D| > tol ||C|| ||B||, the scale of the first Markov
+    parameter C B; otherwise mu >= 1 is the first k with C A^(k-1) B != 0.
 
     Raises
     ------
     RelativeDegreeError
-        If C A^(k-1) B = 0 (relative to ||C|| ||A||^(k-1) ||B||) for all k <= n.
+        If D = 0 and C A^(k-1) B = 0 (relative to ||C|| ||A||^(k-1) ||B||) for all k <= n.
     """
     A = np.atleast_2d(np.asarray(A, dtype=np.float64))
     B = np.asarray(B, dtype=np.float64).reshape(-1, 1)
@@ -34,10 +42,13 @@ def lti_inverse_system(A, B, C, tol: float = 1e-12):
     n = A.shape[0]
     if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n:
         raise ValueError(f"inconsistent shapes A{A.shape}, B{B.shape}, C{C.shape}")
-    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C))):
+    D = float(D)
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C)) and np.isfinite(D)):
         raise InversionError("model matrices must be finite")
     CAk = C.copy()
     scale = np.linalg.norm(C) * np.linalg.norm(B)
+    if abs(D) > tol * scale:  # relative degree 0: u = (y - C x) / D
+        return A - B @ C / D, B / D, -C / D, 1.0 / D, 0
     for mu in range(1, n + 1):
         d = float((CAk @ B)[0, 0])
         if abs(d) > tol * max(scale, 1e-300):
@@ -54,7 +65,7 @@ class LtiStableInverse(LiftedMap):
     Parameters
     ----------
     A, B, C : array_like
-        Model matrices (D = 0), any consistent units.
+        Model matrices, any consistent units.
     n_samples : int
         Samples per trial n.
     terminal : {"beyond", "at"}
@@ -63,12 +74,15 @@ class LtiStableInverse(LiftedMap):
     zero_initial : bool
         Force the whole inverse state to 0 at k = 0 (Ch. 4, A20); otherwise only the stable
         modes start at 0 and u(0) sees the backward-computed unstable state (Ch. 5).
+    D : float
+        Feedthrough; nonzero makes the relative degree 0 (biproper model).
     """
 
     name = "LTI stable inverse"
 
-    def __init__(self, A, B, C, n_samples: int, terminal: str = "beyond", zero_initial: bool = False):
-        Abar, Bbar, Cbar, Dbar, mu = lti_inverse_system(A, B, C)
+    def __init__(self, A, B, C, n_samples: int, terminal: str = "beyond", zero_initial: bool = False,
+                 D: float = 0.0):
+        Abar, Bbar, Cbar, Dbar, mu = lti_inverse_system(A, B, C, D)
         super().__init__(Lifting(int(n_samples), mu))
         if terminal not in ("beyond", "at"):
             raise ValueError(f"terminal must be 'beyond' or 'at', got {terminal!r}")

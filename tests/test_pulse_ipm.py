@@ -12,7 +12,7 @@ import pytest
 import scipy.sparse as sp
 
 from ilc_core.pulse import ipm
-from ilc_core.pulse.sdp import CLARABEL_OPTIONS, lmi_residual, psd, solve
+from ilc_core.pulse.sdp import CLARABEL_OPTIONS, lmi_margin, psd, solve
 
 
 def _lmi_problem(seed: int, blocks: int = 3, n: int = 5, private: int = 3, shared: int = 4):
@@ -68,7 +68,7 @@ def test_sdp_solve_takes_the_ipm_and_unpacks_a_feasible_point():
     problem = _lmi_problem(3)
     status, solver, _ = solve(problem, "random LMI")
     assert solver == "IPM" and status == "optimal"
-    assert lmi_residual(problem.constraints) <= 1e-7
+    assert lmi_margin(problem.constraints) > 0  # the unpacked point satisfies its LMIs strictly
     value = problem.value
     problem.solve(solver="CLARABEL", **CLARABEL_OPTIONS)
     assert value == pytest.approx(problem.value, rel=ipm.TOL_GAP)

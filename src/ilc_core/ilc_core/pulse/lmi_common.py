@@ -14,7 +14,7 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from ilc_core.pulse.sdp import FilterSolution, lmi_residual, psd, solve
+from ilc_core.pulse.sdp import FilterSolution, lmi_margin, psd, solve
 
 
 def common_lyapunov(vertices: list, what: str = "Theorem 1") -> FilterSolution:
@@ -41,5 +41,6 @@ def common_lyapunov(vertices: list, what: str = "Theorem 1") -> FilterSolution:
     Xv = X.value
     A_F = np.linalg.solve(Xv.T, AtF.value.T).T
     C_F = np.linalg.solve(Xv.T, CtF.value.T).T
-    return FilterSolution(A_F, BF.value.reshape(-1), C_F.reshape(-1), float(DF.value.item()), float(W.value),
-                          status, seconds, solver, float(np.linalg.cond(Xv)), lmi_residual(cons))
+    gamma = max(float(W.value), float((Ct @ Q.value @ Ct.T).item()))  # the bound its P gives (eq. 16: W > C P C^T)
+    return FilterSolution(A_F, BF.value.reshape(-1), C_F.reshape(-1), float(DF.value.item()), gamma,
+                          status, seconds, solver, float(np.linalg.cond(Xv)), lmi_margin(cons))

@@ -19,7 +19,7 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from ilc_core.pulse.sdp import FilterSolution, lmi_residual, psd, solve
+from ilc_core.pulse.sdp import FilterSolution, lmi_margin, psd, solve
 
 
 def recover(Z: np.ndarray, L11: np.ndarray, L13: np.ndarray, L31: np.ndarray, L33: float):
@@ -40,10 +40,11 @@ def parameter_dependent(vertices: list) -> FilterSolution:
     S5 = cp.bmat([[L11 + L11.T, L11.T + L12], [L11 + L12.T, L22 + L22.T]])
     S7 = cp.bmat([[L31 + L13.T, L32 + L13.T]])
     Ct = vertices[0][3].reshape(1, -1)
-    cons = []
+    cons, Ps = [], []
     for At, Bs, Br, _ in vertices:
         Bs, Br = Bs.reshape(-1, 1), Br.reshape(-1, 1)
         P = cp.Variable((2 * n, 2 * n), symmetric=True)
+        Ps.append(P)
         S4 = -cp.bmat([[Z11.T, Z21.T @ Bs.T + L12 @ At.T + L13 @ Br.T],
                        [Z11.T, Z21.T @ Bs.T + L22 @ At.T + L13 @ Br.T]])
         S6 = -cp.bmat([[Z12.T, Z22 @ Bs.T + L32 @ At.T + L33 @ Br.T]])
@@ -56,5 +57,5 @@ def parameter_dependent(vertices: list) -> FilterSolution:
     Z = np.block([[Z11.value, Z12.value], [Z21.value, Z22.value]])
     A_F, B_F, C_F, D_F, cond = recover(Z, L11.value, L13.value, L31.value, float(L33.value.item()))
     raw = {"Z": Z, "L11": L11.value, "L13": L13.value, "L31": L31.value, "L33": float(L33.value.item())}
-    return FilterSolution(A_F, B_F, C_F, D_F, float(W.value.item()), status, seconds, solver, cond,
-                          lmi_residual(cons), raw)
+    gamma = max([float(W.value.item())] + [float((Ct @ P.value[n:, n:] @ Ct.T).item()) for P in Ps])  # (22)
+    return FilterSolution(A_F, B_F, C_F, D_F, gamma, status, seconds, solver, cond, lmi_margin(cons), raw)

@@ -1,9 +1,10 @@
 """Shared SDP plumbing: solve with the package's interior-point method (ipm.py) where the problem is
 an LMI problem, else or on its failure with Clarabel (SCS as last fallback); report status and time.
 
-Strict LMIs M > 0 are imposed as M >= eps I in scaled design units (extraction A9); every result is
-checked a posteriori (design.py): its own LMIs at the solver's point (lmi_residual) and its Lyapunov
-costs on the grid, so an inaccurate solve cannot pass unnoticed.
+Strict LMIs M > 0 are imposed as M >= eps I in scaled design units (extraction A9). A synthesis point is a
+bound only if its LMIs hold strictly at the solver's point (lmi_margin > 0 with a margin, design.py); the
+number reported for a pulse is always the fixed-filter analysis of analysis.py, so an inaccurate solve
+cannot pass unnoticed.
 """
 
 from __future__ import annotations
@@ -23,11 +24,11 @@ ACCEPTED = ("optimal", "optimal_inaccurate")
 # ~2.4 s per interior-point iteration for Theorem 2 on 2 loaded cores). Tolerances 1e-6: at 1e-7/1e-8 the
 # gap stalls near 1e-7 and Clarabel stops with AlmostSolved ("optimal_inaccurate"); at 1e-5 it stops two
 # iterations early with primal and dual objectives agreeing but both still 1 % above the optimum (Lemma 1).
-# The paper's LMI Lab runs at ~1e-2; the a-posteriori check guards the result.
+# The paper's LMI Lab runs at ~1e-2; the strict check (lmi_margin) and the analysis of analysis.py guard the result.
 CLARABEL_OPTIONS = {"direct_solve_method": "faer", "tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6}
 # Second attempt when Clarabel fails at full accuracy (Theorem 1 at n = 12 ends in NumericalError near
 # the optimum while Q - Z turns ill-conditioned): a 1e-3 gap, close to the paper's LMI Lab accuracy
-# (~1e-2), with feasibility still 1e-5; the status says so, and the LMI residual check still applies.
+# (~1e-2), with feasibility still 1e-5; the status says so, and its point is a bound only if strictly feasible.
 CLARABEL_RELAXED = {"direct_solve_method": "faer", "tol_gap_abs": 1e-3, "tol_gap_rel": 1e-3, "tol_feas": 1e-5}
 SCS_OPTIONS = {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iters": 10_000}
 
@@ -45,7 +46,7 @@ class FilterSolution:
     seconds: float
     solver: str
     condition: float      # condition number of the matrix inverted in the recovery
-    residual: float = 0.0  # largest relative LMI violation at the solver's point (lmi_residual)
+    margin: float = 0.0   # smallest relative eigenvalue of its LMIs at the solver's point (lmi_margin)
     raw: dict = field(default_factory=dict)  # solver variables the filter was recovered from
 
 
@@ -64,14 +65,16 @@ def psd(M, eps: float = EPS):
     return sym(M) >> eps * np.eye(M.shape[0])
 
 
-def lmi_residual(constraints) -> float:
-    """Largest violation of ``constraints`` at the solver's point, relative to the size of their entries:
-    max over constraints of residual / max(1, max |entry|) (residual = -lambda_min of an LMI, the excess
-    of a scalar inequality). An inaccurate solve can report a bound its own LMIs do not satisfy."""
-    worst = 0.0
+def lmi_margin(constraints) -> float:
+    """Smallest eigenvalue of the LMIs among ``constraints`` at the solver's point, relative to their size:
+    min over PSD constraints of lambda_min(M) / max(1, ||M||_2), M the matrix of psd() (its EPS I added back).
+    > 0 means strictly satisfied; a solver's point may violate the LMIs it reports as solved."""
+    worst = np.inf
     for c in constraints:
-        scale = max([1.0] + [float(np.max(np.abs(a.value))) for a in c.args])
-        worst = max(worst, float(np.max(c.residual)) / scale)
+        if isinstance(c, cp.constraints.PSD):
+            M = c.args[0].value
+            M = (M + M.T) / 2 + EPS * np.eye(M.shape[0])
+            worst = min(worst, float(np.linalg.eigvalsh(M)[0]) / max(1.0, float(np.linalg.norm(M, 2))))
     return worst
 
 

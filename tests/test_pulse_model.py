@@ -20,7 +20,7 @@ from scipy.spatial import ConvexHull, Delaunay
 from ilc_core.pulse import cache
 from ilc_core.pulse.era import era, pulse_response
 from ilc_core.pulse.grid import polytope_grid
-from ilc_core.pulse.h2 import generator_costs, h2_norm_sq, waveform_costs
+from ilc_core.pulse.h2 import generator_costs, h2_norm_sq, sample_costs, waveform_costs
 from ilc_core.pulse.model import observer_canonical
 from ilc_core.pulse.request import PulseRequest, design_pulse
 from ilc_core.pulse.waveform import truncate
@@ -87,6 +87,22 @@ def test_vertex_table_and_rule():
     np.testing.assert_allclose(channel.rule_vertices() * 100, channel.vertices() * 100, atol=4e-4)
 
 
+def test_rule_models_just_outside_the_printed_hull():
+    """The vertex rule (wn x [0.92, 1.08], zeta x [0.6, 1.2], 401 x 401 models) maps the rectangle to a slightly
+    curved quadrilateral: 1,699 of its 160,801 models lie outside the printed hull, by at most 3.8e-3 %-units
+    (the farthest on the zeta x 1.2 edge Delta_3-Delta_4, whose models bulge outwards). So the printed polytope
+    certifies the rule's models only up to that margin (issue 12; docs/pulse.md)."""
+    points = channel.rule_vertices(np.linspace(0.92, 1.08, 401), np.linspace(0.6, 1.2, 401)) * 100
+    hull = ConvexHull(channel.vertices() * 100)
+    distance = np.max(points @ hull.equations[:, :2].T + hull.equations[:, 2], axis=1)  # > 0: outside
+    assert points.shape[0] == 160801 and np.sum(distance > 0) == 1699
+    assert 3.7e-3 < distance.max() <= 3.8e-3
+    edge = [set(e) for e in hull.simplices].index({2, 3})  # Delta_3 - Delta_4, the zeta x 1.2 edge
+    farthest = np.argmax(distance)
+    assert np.argmax(points[farthest] @ hull.equations[:, :2].T + hull.equations[:, 2]) == edge
+    assert farthest // 401 == 400  # the last damping factor, 1.2
+
+
 def test_hull_contains_nominal_and_area():
     v = channel.vertices()
     assert Delaunay(v).find_simplex(np.zeros(2)) >= 0
@@ -128,6 +144,18 @@ def test_waveform_costs_equal_long_simulation():
     for i in range(len(vnum)):
         e = lfilter(vnum[i], vden[i], np.r_[u, np.zeros(20000 - u.size)]) - y_ref
         assert costs[i] == pytest.approx(np.sum(e * e), rel=1e-8)
+
+
+def test_sample_costs_equal_long_simulation():
+    """Cost against given reference samples (zero beyond them), for waveforms longer and shorter than the samples."""
+    vnum, vden, A, B, C = _models()
+    s = np.random.default_rng(7).standard_normal(120)
+    for size in (300, 50):
+        u = np.random.default_rng(size).standard_normal(size)
+        costs = sample_costs(u, s, A, B, C)
+        for i in range(len(vnum)):
+            e = lfilter(vnum[i], vden[i], np.r_[u, np.zeros(20000 - u.size)]) - np.r_[s, np.zeros(20000 - s.size)]
+            assert costs[i] == pytest.approx(np.sum(e * e), rel=1e-8)
 
 
 def test_generator_costs_equal_long_simulation():
@@ -277,17 +305,21 @@ def test_cache_unreadable_entry_is_a_miss(cache_dir):
     assert cache.load(key) is None
 
 
-def test_lmi_residual_measures_violation_at_solver_point():
-    """The a-posteriori LMI check (design.py rejects points violating their LMIs by > 1e-5, relative)."""
+def test_lmi_margin_is_the_smallest_eigenvalue_at_the_solver_point():
+    """sdp.lmi_margin: lambda_min / max(1, ||M||) of the psd() matrices (EPS I added back), scalar constraints
+    ignored; negative when a solver's point violates an LMI, so such a point is never quoted as a bound."""
     import cvxpy as cp
 
-    from ilc_core.pulse.sdp import lmi_residual, psd
+    from ilc_core.pulse.sdp import EPS, lmi_margin, psd
 
-    X, w = cp.Variable((2, 2), symmetric=True), cp.Variable()
-    cons = [psd(X, eps=0.0), w >= cp.trace(X)]
-    X.value, w.value = np.diag([4.0, -0.5]), 3.5
-    assert lmi_residual(cons) == pytest.approx(0.5 / 4.0)
-    X.value, w.value = np.diag([4.0, 0.5]), 4.0
-    assert lmi_residual(cons) == pytest.approx(0.5 / 4.5)
-    w.value = 4.5
-    assert lmi_residual(cons) == 0.0
+    X, Y, w = cp.Variable((2, 2), symmetric=True), cp.Variable((3, 3), symmetric=True), cp.Variable()
+    cons = [psd(X), psd(Y), w >= cp.trace(X)]
+    X.value, Y.value, w.value = np.array([[4.0, 1.0], [1.0, 0.5]]), np.diag([0.5, 0.2, 2.0]), 0.0
+    lam = np.linalg.eigvalsh(X.value)  # 0.2344, 4.2656: relative 0.2344 / 4.2656 (the scalar violation is ignored)
+    assert lmi_margin(cons) == pytest.approx(min(lam[0] / lam[1], 0.2 / 2.0), rel=1e-9)
+    Y.value = np.diag([0.5, -1e-3, 2.0])
+    assert lmi_margin(cons) == pytest.approx(-1e-3 / 2.0, rel=1e-6)
+    X.value, Y.value = np.diag([0.1, 0.2]), np.zeros((3, 3))  # singular: satisfied, but not strictly
+    assert lmi_margin(cons) == pytest.approx(0.0, abs=1e-15)
+    Y.value = -EPS * np.eye(3)
+    assert lmi_margin(cons) == pytest.approx(-EPS, rel=1e-6)

@@ -16,7 +16,7 @@ import os
 import pathlib
 import tempfile
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: certified bounds of the returned samples, certificate, costs against the samples
 
 
 def cache_dir() -> pathlib.Path:

@@ -79,27 +79,46 @@ def generator_costs(gen, A_S: np.ndarray, B_S: np.ndarray, C_S: np.ndarray) -> n
     return out
 
 
+def output_energy(u, A_S: np.ndarray, B_S: np.ndarray, C_S: np.ndarray) -> np.ndarray:
+    """sum_k y(k)^2 of y = h * u for a finite waveform u and a batch of Schur plants (exact, infinite horizon).
+
+    With h(k) = C_S A_S^(k-1) B_S the energy is sum_t w(t) r(t), r(t) = C_S A_S^t P C_S^T the autocorrelation of
+    h (P = A_S P A_S^T + B_S B_S^T), w(0) = sum u^2 and w(t) = 2 sum_k u(k) u(k+t) that of u. It is evaluated on
+    the eigendecomposition of A_S, r(t) = sum_i a_i lambda_i^t, as sum_i a_i W(lambda_i) with the polynomial
+    W(z) = sum_t w(t) z^t; plants whose eigenvectors are ill-conditioned are simulated."""
+    u = np.asarray(u, dtype=float)
+    C_S = np.asarray(C_S, dtype=float).reshape(-1)
+    lam, V = np.linalg.eig(A_S)
+    P = _batched_lyapunov(A_S, np.einsum("gi,gj->gij", B_S, B_S))
+    auto = np.correlate(u, u, mode="full")[u.size - 1:]
+    auto[1:] *= 2.0
+    good = np.linalg.cond(V) < 1e8
+    acc = np.empty(A_S.shape[0])
+    if np.any(good):
+        left = np.einsum("i,gij->gj", C_S, V[good])                       # C_S V
+        right = np.linalg.solve(V[good], (P[good] @ C_S)[..., None])[..., 0]  # V^-1 P C_S^T
+        acc[good] = np.real(np.sum(left * right * _polyval(lam[good], auto), axis=1))
+    if not np.all(good):
+        acc[~good] = _simulated_energy(u, A_S[~good], B_S[~good], P[~good], C_S)
+    return acc
+
+
 def waveform_costs(u, ref, A_S: np.ndarray, B_S: np.ndarray, C_S: np.ndarray) -> np.ndarray:
     """Squared H2 norm of e = y - y_ref for a finite waveform u (K samples) and a batch of plants (exact).
 
-    ``ref`` = (A_R, B_R, C_R), the reference y_ref = C_R A_R^(k-1) B_R. With h(k) = C_S A_S^(k-1) B_S,
-    sum_k e(k)^2 = sum_t w(t) r(t) - 2 C_R U_R X C_S^T + ||H_ref||^2, where r(t) = C_S A_S^t P C_S^T is the
-    autocorrelation of h (P = A_S P A_S^T + B_S B_S^T), w(0) = sum u^2 and w(t) = 2 sum_k u(k) u(k+t) that
-    of u, X = A_R X A_S^T + B_R B_S^T and U_R = sum_j u(j) A_R^j (the FIR cost of fir.py). sum_t w(t) r(t)
-    is evaluated on the eigendecomposition of A_S, r(t) = sum_i a_i lambda_i^t, as sum_i a_i W(lambda_i)
-    with the polynomial W(z) = sum_t w(t) z^t; plants whose eigenvectors are ill-conditioned are simulated.
+    ``ref`` = (A_R, B_R, C_R), the reference y_ref = C_R A_R^(k-1) B_R. sum_k e(k)^2 = output_energy(u)
+    - 2 C_R U_R X C_S^T + ||H_ref||^2 with X = A_R X A_S^T + B_R B_S^T and U_R = sum_j u(j) A_R^j (the FIR
+    cost of fir.py). inf for plants that are not Schur.
     """
     A_R, B_R, C_R = (np.asarray(x, dtype=float) for x in ref)
     B_R, C_R, C_S = B_R.reshape(-1), C_R.reshape(-1), np.asarray(C_S, dtype=float).reshape(-1)
     u = np.asarray(u, dtype=float)
     g, n, _ = A_S.shape
     out = np.full(g, np.inf)
-    lam, V = np.linalg.eig(A_S)
-    stable = np.max(np.abs(lam), axis=1) < 1.0
+    stable = np.max(np.abs(np.linalg.eigvals(A_S)), axis=1) < 1.0
     if not np.any(stable) or spectral_radius(A_R) >= 1.0:
         return out
-    A, B, lam, V = A_S[stable], B_S[stable], lam[stable], V[stable]
-    P = _batched_lyapunov(A, np.einsum("gi,gj->gij", B, B))
+    A, B = A_S[stable], B_S[stable]
     m = A_R.shape[0]
     # X = A_R X A_S^T + Q, vec (column-major): (I - A_S kron A_R) vec X = vec Q
     kron = np.einsum("gac,bd->gabcd", A, A_R).reshape(A.shape[0], n * m, n * m)
@@ -109,20 +128,26 @@ def waveform_costs(u, ref, A_S: np.ndarray, B_S: np.ndarray, C_S: np.ndarray) ->
     for value in u[::-1]:  # Horner: U_R = sum_j u(j) A_R^j
         U_R = U_R @ A_R + value * np.eye(m)
     cross = np.einsum("i,ij,gjk,k->g", C_R, U_R, X, C_S)
-    auto = np.correlate(u, u, mode="full")[u.size - 1:]
-    auto[1:] *= 2.0
-    cond = np.linalg.cond(V)
-    good = cond < 1e8
-    acc = np.empty(A.shape[0])
-    if np.any(good):
-        left = np.einsum("i,gij->gj", C_S, V[good])                       # C_S V
-        right = np.linalg.solve(V[good], (P[good] @ C_S)[..., None])[..., 0]  # V^-1 P C_S^T
-        acc[good] = np.real(np.sum(left * right * _polyval(lam[good], auto), axis=1))
-    if not np.all(good):
-        acc[~good] = _simulated_energy(u, A[~good], B[~good], P[~good], C_S)
     ref_sq = float(C_R @ solve_discrete_lyapunov(A_R, np.outer(B_R, B_R)) @ C_R)
-    out[stable] = acc - 2.0 * cross + ref_sq
+    out[stable] = output_energy(u, A, B, C_S) - 2.0 * cross + ref_sq
     return out
+
+
+def sample_costs(u, samples, A_S: np.ndarray, B_S: np.ndarray, C_S: np.ndarray) -> np.ndarray:
+    """sum_k (y(k) - s(k))^2 for reference samples s (s(k) = 0 beyond them), y = h * u (exact, infinite horizon).
+
+    The cost against the samples a user gave, not against their realisation: output_energy(u) - 2 y.s + s.s
+    with y(0..L-1) simulated. Batched over Schur plants A_S (G, n, n), B_S (G, n)."""
+    u, s = np.asarray(u, dtype=float), np.asarray(samples, dtype=float)
+    C_S = np.asarray(C_S, dtype=float).reshape(-1)
+    drive = np.zeros(s.size)
+    drive[: min(u.size, s.size)] = u[: s.size]
+    x = np.zeros(B_S.shape)
+    y = np.empty((A_S.shape[0], s.size))
+    for k, value in enumerate(drive):
+        y[:, k] = x @ C_S
+        x = np.einsum("gij,gj->gi", A_S, x) + B_S * value
+    return output_energy(u, A_S, B_S, C_S) - 2.0 * (y @ s) + float(s @ s)
 
 
 def _polyval(z: np.ndarray, coefficients: np.ndarray) -> np.ndarray:

@@ -25,10 +25,31 @@ voltage_limit       [V] bound on |u| (fir: constraint; other methods: checked); 
 =================== =========================================================================
 
 ``design_pulse(request, cache=True)`` returns a dict with exactly the DesignPulse Response
-fields: success, message, waveform [V], sample_time [s], gamma_upper, gamma_lower,
-nominal_cost, vertex_costs, no_pulse_cost (squared H2 costs, (m/s)^2 per pulse),
-solver_status, solve_seconds [s]. On failure success=False, message gives the reason and
-the waveform is empty. Identical requests are served from the on-disk cache (cache.py).
+fields (RESPONSE_FIELDS; costs are squared H2 norms in (m/s)^2 per pulse):
+
+=========================== ===================================================================
+success, message            False: nothing else is valid; message says why
+waveform [V], sample_time   the returned samples u(0..pulse_length-1) and their sample time [s]
+gamma_upper                 certified bound of the worst case over the polytope for the returned
+                            samples (robust-common, robust-pdlf); None otherwise
+gamma_lower, grid_worst_case  the largest cost of the returned samples on the uncertainty grid (a
+                            lower bound of the worst case; the same number under both names)
+nominal_bound               Lemma 1 only: certified bound of the nominal cost of the returned samples
+nominal_cost, vertex_costs, costs against the order-n realisation of y_ref (what the certificates
+no_pulse_cost               cover); no_pulse_cost = ||H_ref||^2
+nominal_cost_samples,       the same against the y_ref samples themselves (given or surrogate; zero
+vertex_costs_samples,       beyond them): what the channel shows
+no_pulse_cost_samples
+reference_fit_error         relative L2 error of the realisation over the samples
+certificate                 dict: what was certified (kind, covers, bound, analysis, LMI margin,
+                            synthesis bound, truncation terms, realisation, reference order), the
+                            infeasibility proof of Theorem 1, or kind "none" (fir); None if absent
+cached                      served from the on-disk cache (solve_seconds is then the original's)
+solver_status, solve_seconds  SDP/QP status and wall time of the design [s]
+=========================== ===================================================================
+
+On failure success=False, the waveform is empty and the numbers are None. Identical requests are
+served from the on-disk cache (cache.py).
 """
 
 from __future__ import annotations
@@ -44,8 +65,10 @@ from ilc_core.pulse.presets import get_preset
 METHODS = ("nominal", "robust-common", "robust-pdlf", "fir")
 MAX_REFERENCE_ORDER = 40
 MAX_PULSE_LENGTH = 100_000
-RESPONSE_FIELDS = ("success", "message", "waveform", "sample_time", "gamma_upper", "gamma_lower",
-                   "nominal_cost", "vertex_costs", "no_pulse_cost", "solver_status", "solve_seconds")
+RESPONSE_FIELDS = ("success", "message", "waveform", "sample_time", "gamma_upper", "gamma_lower", "grid_worst_case",
+                   "nominal_bound", "nominal_cost", "vertex_costs", "no_pulse_cost", "nominal_cost_samples",
+                   "vertex_costs_samples", "no_pulse_cost_samples", "reference_fit_error", "certificate", "cached",
+                   "solver_status", "solve_seconds")
 
 
 class PulseRequestError(ValueError):
@@ -217,18 +240,22 @@ def resolve(req: PulseRequest) -> ResolvedRequest:
                            int(design["grid_points"]))
 
 
-def failure(message: str, sample_time: float = 0.0, seconds: float = 0.0, status: str = "") -> dict:
-    """A Response dict with success=False and the reason."""
-    return {"success": False, "message": message, "waveform": [], "sample_time": float(sample_time),
-            "gamma_upper": 0.0, "gamma_lower": 0.0, "nominal_cost": 0.0, "vertex_costs": [],
-            "no_pulse_cost": 0.0, "solver_status": status, "solve_seconds": float(seconds)}
+def failure(message: str, sample_time: float = 0.0, seconds: float = 0.0, status: str = "",
+            certificate: dict | None = None) -> dict:
+    """A Response dict with success=False, the reason and, if any, what was proved (e.g. infeasibility)."""
+    out = dict.fromkeys(RESPONSE_FIELDS)
+    out.update(success=False, message=message, waveform=[], sample_time=float(sample_time), vertex_costs=[],
+               vertex_costs_samples=[], certificate=certificate, cached=False, solver_status=status,
+               solve_seconds=float(seconds))
+    return out
 
 
 def design_pulse(request: PulseRequest, cache: bool = True) -> dict:
     """Design the pulse of ``request``; a dict of the DesignPulse Response fields (see module doc).
 
-    Bad input, unstable models, infeasible or numerically failed SDPs and certificates that do not
-    verify on the grid all give success=False with the reason; this function does not raise for them.
+    Bad input, unstable models, infeasible or numerically failed SDPs (Theorem 1 on a polytope that is
+    not quadratically stable) and pulses that cannot be certified all give success=False with the reason;
+    this function does not raise for them.
     """
     from ilc_core.pulse import cache as pulse_cache
 
@@ -240,14 +267,14 @@ def design_pulse(request: PulseRequest, cache: bool = True) -> dict:
     key = pulse_cache.request_key(request) if cache else None
     if key is not None:
         hit = pulse_cache.load(key)
-        if hit is not None:
-            return {k: hit[k] for k in RESPONSE_FIELDS}
-    from ilc_core.pulse.design import DesignError, run_design  # cvxpy: imported only when solving
+        if hit is not None and all(k in hit for k in RESPONSE_FIELDS):
+            return {**{k: hit[k] for k in RESPONSE_FIELDS}, "cached": True}
+    from ilc_core.pulse.design import DesignError, run_design  # numerics: imported only when designing
 
     try:
         result = run_design(resolved)
     except DesignError as exc:
-        return failure(str(exc), resolved.sample_time, time.perf_counter() - t0, exc.status)
+        return failure(str(exc), resolved.sample_time, time.perf_counter() - t0, exc.status, exc.certificate)
     response = {k: result[k] for k in RESPONSE_FIELDS}
     response["solve_seconds"] = time.perf_counter() - t0
     if key is not None:

@@ -312,14 +312,14 @@ def _ptype(system, lifted, reference, opts, *_):
         gains = {} if recommended is None else {"kp": recommended}
     q_opts = {"q_hz": opts["q_hz"]} if "q_hz" in opts else {}
     kp, _, q_hz, message = _learning_q(_Design(lifted), "ptype", {**gains, "kd": 0.0, **q_opts}, [0.0])
-    law = FilteredPTypeLaw(reference, lifted, kp, _zero_phase_q(q_hz, lifted))
+    law = _checked("ptype", message, lambda: FilteredPTypeLaw(reference, lifted, kp, _zero_phase_q(q_hz, lifted)))
     law.message = message
     return law
 
 
 def _pd(system, lifted, reference, opts, *_):
     kp, kd, q_hz, message = _learning_q(_Design(lifted), "pd", opts, KD_RATIOS)
-    law = PDTypeLaw(reference, lifted, kp, kd, _zero_phase_q(q_hz, lifted))
+    law = _checked("pd", message, lambda: PDTypeLaw(reference, lifted, kp, kd, _zero_phase_q(q_hz, lifted)))
     law.message = message
     return law
 
@@ -331,9 +331,17 @@ def _adaptive_q(system, lifted, reference, opts, *_):
     nyquist = math.pi / lifted.sample_time
     top = nyquist if q_hz <= 0 else min(2 * math.pi * q_hz, nyquist)
     config = _adaptive_config({k: v for k, v in opts.items() if k not in gains}, top)
-    law = AdaptiveQLaw(reference, lifted, kp, kd, config)
+    law = _checked("adaptive-q", text, lambda: AdaptiveQLaw(reference, lifted, kp, kd, config))
     law.message = f"{text}; adaptive Q bandwidth {config.omega_min:.6g}..{config.omega_max:.6g} rad/s"
     return law
+
+
+def _checked(law: str, design: str, build):
+    """build() with a LawError of the PD law (e.g. its Assumption 1) prefixed by the design that chose the gains."""
+    try:
+        return build()
+    except LawError as exc:
+        raise LawError(f"{exc} [{design}]") from None
 
 
 def _adaptive_config(opts: dict, top: float) -> AdaptiveQConfig:

@@ -12,11 +12,12 @@ y_hat(k) = C x(k) + D u(k)), so its Hessian is block diagonal and its constraint
 (O(N n^2) non-zeros). The solver and its KKT structure are built once, at construction; per
 update only the linear term changes (``DefaultSolver.update(q=...)``).
 
-Solver: the interior-point method Clarabel. OSQP (ADMM, warm-started) was measured first on
-the third-order axis of the tests: 25-50 iterations without an active rate limit, but
-15 000 iterations (4.6 s at N = 2000) once the rate limit is active on long ramps, where
-Clarabel needs 12-17 iterations (0.08 s at N = 2000, 0.7 s at N = 10 000) whatever is active.
-An interior-point method cannot be warm-started, so the law carries no solver state.
+Solver: the interior-point method Clarabel. OSQP (ADMM, warm-started, same formulation) was
+measured first on the third-order axis of the tests: 25-50 iterations without an active rate
+limit, but 15 000-18 000 iterations (4.6-5.5 s at N = 2000) once the rate limit is active on
+long ramps, where Clarabel needs about 20 whatever is active (bench/bench_constrained.py:
+0.14 s at N = 2000, 0.85 s at N = 10 000). An interior-point method is not warm-started, so the
+law carries no solver state beyond the base law's.
 
 Scaling (so that solver tolerances mean the same for micrometres and volts): the output is
 divided by e_s = max|r| (1 when r = 0), the input by u_s = e_s / g with g = max|P(e^{j theta})|,

@@ -60,7 +60,10 @@ class PDTypeLaw(Law):
         self.model = model
         self.kp, self.kd = float(kp), float(kd)
         self.learning_column = pd_learning_column(self.kp, self.kd)
-        self.assumption_1_margin = check_assumption_1(self.learning_column[0], model.markov[0])
+        # Assumption 1 is about the lower-triangular lifted map: with a non-causal (zero-phase) Q it is not
+        # triangular and the convergence condition is the Q design's, not this one.
+        causal = qfilter is None or qfilter.causal
+        self.assumption_1_margin = check_assumption_1(self.learning_column[0], model.markov[0]) if causal else None
         self.q = qfilter
 
     def learning_step(self, u: np.ndarray, y: np.ndarray) -> np.ndarray:

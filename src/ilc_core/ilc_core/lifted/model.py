@@ -24,6 +24,8 @@ def relative_degree_of(h, rtol: float = 1e-9) -> int:
     """Index of the first impulse-response sample with |h| > rtol * max|h|."""
     h = np.asarray(h, dtype=np.float64)
     peak = np.max(np.abs(h)) if h.size else 0.0
+    if not np.isfinite(peak):
+        raise ValueError("impulse response overflows over the trial: the plant grows too fast for this trial length")
     if not peak > 0:
         raise ValueError("impulse response is identically zero: the plant has no relative degree")
     return int(np.flatnonzero(np.abs(h) > rtol * peak)[0])

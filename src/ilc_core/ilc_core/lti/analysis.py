@@ -120,7 +120,7 @@ def applicable_laws(system: DiscreteLTI, n_samples: int | None = None) -> Applic
     model-based "norm-optimal", "constrained", "gradient" need no pole outside the unit circle (a
     growing mode makes the lifted model ill-conditioned over a trial); "adaptive-q" designs its
     Q-filter from the frequency response and needs a stable model; "ililc" and "stable-inversion"
-    use the stable inverse of Spiegel eq. 4.38-4.42, which needs D = 0 (relative degree >= 1) and
+    use the stable inverse of Spiegel eq. 4.38-4.42 (biproper models too, relative degree 0), which needs
     zeros off the unit circle.
     """
     reasons: dict[str, str] = {}
@@ -138,8 +138,6 @@ def applicable_laws(system: DiscreteLTI, n_samples: int | None = None) -> Applic
             reasons[law] = f"needs a model without growing modes; poles outside the unit circle: {_numbers(growing)}"
         elif law == "adaptive-q" and not_inside.size:
             reasons[law] = f"needs a stable model; poles on or outside the unit circle: {_numbers(not_inside)}"
-        elif law in INVERSION_LAWS and m == 0:
-            reasons[law] = "the stable inverse (Spiegel eq. 4.38) needs D = 0 (relative degree >= 1); here D != 0"
         elif law in INVERSION_LAWS and on_circle.size:
             reasons[law] = f"stable inversion needs zeros off the unit circle; zeros on it: {_numbers(on_circle)}"
     return Applicability(tuple(law for law in LAWS if law not in reasons), reasons)

@@ -100,3 +100,12 @@ def test_docs_your_machine_commands_run_as_written(tmp_path, ros_env):
     plant_log = (cwd / f"background_{plant}.log").read_text()
     assert "10 trials done" in plant_log and "stale" not in plant_log, plant_log
     assert json.loads(outputs[-1])["vaf_percent"] > 90
+
+
+def test_docs_list_every_option_of_every_file_law():
+    from ilc_core.description.laws import LAW_OPTIONS
+
+    text = (ROOT / "docs" / "your_machine.md").read_text()
+    section = text.split("## Laws on a file model\n", 1)[1].split("\n## ", 1)[0]
+    documented = set(re.findall(r"^\| `([a-z-]+)` \| `([a-z_0-9]+)` \|", section, re.M))
+    assert documented == {(law, key) for law, opts in LAW_OPTIONS.items() for key in opts}

@@ -41,6 +41,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ilc_core.law import Law, LawError
+from ilc_core.laws.norm_optimal import check_problem
 from ilc_core.lifted import LiftedLTI
 
 _HSV_RTOL = 1e-9  # balanced states with Hankel singular value below this (relative) are dropped (non-minimal)
@@ -147,13 +148,7 @@ class ConstrainedNormOptimalLaw(Law):
                  weight_change: float = 1e-2, input_limits=(-math.inf, math.inf), rate_limit: float | None = None,
                  tolerance: float = 1e-10, margin: float | None = None):
         super().__init__(reference)
-        if model.n_samples != self.n_samples:
-            raise LawError(f"model has N={model.n_samples}, reference has N={self.n_samples}")
-        if model.state_space is None:
-            raise LawError("constrained norm-optimal ILC needs a model with a state-space realisation")
-        weights = np.array([weight_error, weight_input, weight_change], dtype=np.float64)
-        if not np.all(np.isfinite(weights)) or np.any(weights < 0) or weights[1] + weights[2] <= 0:
-            raise LawError(f"constrained weights (q_e, r, s) = {tuple(weights)} must be >= 0 with r + s > 0")
+        weights = check_problem(self.name, self.n_samples, model, (weight_error, weight_input, weight_change))
         if not 0 < tolerance < 1e-2:
             raise LawError(f"solver tolerance must be in (0, 1e-2), got {tolerance}")
         margin = 10 * tolerance if margin is None else float(margin)

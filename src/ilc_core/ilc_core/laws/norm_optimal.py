@@ -21,6 +21,18 @@ from ilc_core.lifted import LiftedLTI
 from ilc_core.qfilter import TimeVaryingQ
 
 
+def check_problem(law: str, n_samples: int, model: LiftedLTI, weights) -> np.ndarray:
+    """The weights (q_e, r, s) as an array, after the checks every norm-optimal law makes (LawError)."""
+    if model.n_samples != n_samples:
+        raise LawError(f"model has N={model.n_samples}, reference has N={n_samples}")
+    if model.state_space is None:
+        raise LawError(f"{law} ILC needs a model with a state-space realisation")
+    weights = np.array(weights, dtype=np.float64)
+    if not np.all(np.isfinite(weights)) or np.any(weights < 0) or weights[1] + weights[2] <= 0:
+        raise LawError(f"{law} weights (q_e, r, s) = {tuple(weights)} must be >= 0 with r + s > 0")
+    return weights
+
+
 class NormOptimalLaw(Law):
     """Norm-optimal ILC (lifted, Riccati-solved).
 
@@ -41,13 +53,7 @@ class NormOptimalLaw(Law):
     def __init__(self, reference, model: LiftedLTI, weight_error: float = 1.0, weight_input: float = 0.0,
                  weight_change: float = 1e-2, qfilter: TimeVaryingQ | None = None):
         super().__init__(reference)
-        if model.n_samples != self.n_samples:
-            raise LawError(f"model has N={model.n_samples}, reference has N={self.n_samples}")
-        if model.state_space is None:
-            raise LawError("norm-optimal ILC needs a model with a state-space realisation")
-        weights = np.array([weight_error, weight_input, weight_change], dtype=np.float64)
-        if not np.all(np.isfinite(weights)) or np.any(weights < 0) or weights[1] + weights[2] <= 0:
-            raise LawError(f"norm-optimal weights (q_e, r, s) = {tuple(weights)} must be >= 0 with r + s > 0")
+        weights = check_problem(self.name, self.n_samples, model, (weight_error, weight_input, weight_change))
         if qfilter is not None and qfilter.n_samples != self.n_samples:
             raise LawError(f"Q-filter has N={qfilter.n_samples}, reference has N={self.n_samples}")
         self.q = qfilter

@@ -258,7 +258,12 @@ def test_applicable_laws_give_a_reason_for_each_refusal():
     with pytest.raises(ModelError, match="law: gradient does not apply.*1.05"):
         check_law(unstable, "gradient")
     feedthrough = DiscreteLTI.from_transfer_function([1.0, 0.0], [1.0, -0.5], T)
-    assert set(applicable_laws(feedthrough).reasons) == {"ililc", "stable-inversion"}
+    assert applicable_laws(feedthrough).reasons == {}  # the stable inverse handles D != 0 (relative degree 0)
+    from ilc_core.description.laws import build_law
+
+    r = np.sin(np.linspace(0, 3, 50))
+    u = build_law(feedthrough, r, "stable-inversion").initial_input()
+    np.testing.assert_allclose(feedthrough.simulate(u), r, atol=1e-12)
     circle_zero = DiscreteLTI.from_transfer_function([1.0, 1.0], [1.0, -0.5, 0.0], T)  # zero at z = -1
     assert "zeros on it: -1" in applicable_laws(circle_zero).reasons["ililc"]
     short = applicable_laws(DiscreteLTI.from_transfer_function([1.0], [1.0, 0.0, 0.0], T), 2)

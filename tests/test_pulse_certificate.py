@@ -129,6 +129,7 @@ def test_analysis_of_one_system_is_its_h2_norm():
     assert weighted.value == pytest.approx(np.sum(e ** 2 * rho ** (-2.0 * np.arange(600))), rel=TOL_GAP)
     with pytest.raises(CertificateError, match="not stable at rate"):
         robust_h2(A[None], B[None], C, rate=0.5)
+    assert robust_h2(A[None], 0 * B[None], C).value == 0.0  # no input (a tail that underflowed): e = 0
 
 
 def test_analysis_bound_covers_the_polytope():

@@ -146,6 +146,18 @@ def test_waveform_costs_equal_long_simulation():
         assert costs[i] == pytest.approx(np.sum(e * e), rel=1e-8)
 
 
+def test_filter_from_rest_equals_lfilter():
+    """reference.filter_from_rest (the surrogate's y = H u without importing scipy.signal) is lfilter."""
+    from ilc_core.pulse.reference import filter_from_rest
+
+    num, den = channel.transfer_function(channel.vertices()[0])
+    u = np.random.default_rng(11).standard_normal(500)
+    np.testing.assert_allclose(filter_from_rest(num, den, u), lfilter(num, den, u), rtol=1e-9, atol=1e-12)
+    # descending powers of q: a shorter numerator is padded on the left (lfilter's z^-1 coefficients are not)
+    np.testing.assert_allclose(filter_from_rest([0.5, 0.2], [1.0, -0.9, 0.2], u),
+                               lfilter([0.0, 0.5, 0.2], [1.0, -0.9, 0.2], u), rtol=1e-9, atol=1e-12)
+
+
 def test_sample_costs_equal_long_simulation():
     """Cost against given reference samples (zero beyond them), for waveforms longer and shorter than the samples."""
     vnum, vden, A, B, C = _models()

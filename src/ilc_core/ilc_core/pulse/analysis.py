@@ -101,8 +101,12 @@ def robust_h2(A, B, C, rate: float = 1.0, what: str = "analysis") -> Bound:
     B, C = np.asarray(B, dtype=float), np.asarray(C, dtype=float)
     if max(spectral_radius(Ai) for Ai in Ar) >= 1.0:
         raise CertificateError(f"{what}: a vertex is not stable at rate {rate:.6g}")
+    if not np.any(B) or not np.any(C):
+        return Bound(0.0, np.inf, "zero output", "", time.perf_counter() - t0)  # e = 0 exactly
     T, T_inv = _whitening(Ar, B)
     Aw, Bw, Cw = T_inv @ Ar @ T, B @ T_inv.T, C @ T
+    scale = float(Cw @ Cw)  # the mean vertex cost (whitened Gramian I): the LMI is solved for e / sqrt(scale)
+    Cw = Cw / np.sqrt(scale)
     n = Cw.size
     why = ""
     for eps in EPS:
@@ -126,7 +130,7 @@ def robust_h2(A, B, C, rate: float = 1.0, what: str = "analysis") -> Bound:
         mats = _matrices(Aw, Bw, Pv, La.value, Lb.value.ravel(), Lc.value.ravel(), float(Ld.value.item()))
         margin = min(np.linalg.eigvalsh(M)[0] / np.linalg.norm(M, 2) for M in mats)
         if margin > LMI_MARGIN:
-            value = max(float(Cw @ Pi @ Cw) for Pi in Pv)
+            value = scale * max(float(Cw @ Pi @ Cw) for Pi in Pv)
             return Bound(value, float(margin), status, solver, time.perf_counter() - t0)
         why = f"the {solver} point ({status}) has LMI margin {margin:.2g} <= {LMI_MARGIN:g}"
     raise CertificateError(f"{what}: no strictly feasible point ({why})")

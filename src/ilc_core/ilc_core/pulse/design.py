@@ -20,6 +20,7 @@ imported only when an SDP is set up, so the infeasibility answer of Theorem 1 co
 from __future__ import annotations
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ilc_core.pulse.grid import polytope_grid
 from ilc_core.pulse.h2 import sample_costs, spectral_radius, waveform_costs
@@ -100,7 +101,13 @@ def run_design(req, realisation=None) -> dict:
     """Design and certify the pulse of a ResolvedRequest; Response fields plus a ``details`` dict.
 
     ``realisation``: the state-space realisation of the vertex TFs (model.build_model; None = observer
-    canonical, what the service uses)."""
+    canonical, what the service uses). BLAS runs single-threaded: the matrices are small, and on shared
+    cores two OpenBLAS threads are much slower (measured: the 120 x 120 SVD of the ERA 0.66 s vs 0.01 s)."""
+    with threadpool_limits(1, user_api="blas"):
+        return _run_design(req, realisation)
+
+
+def _run_design(req, realisation) -> dict:
     reference = reference_for(req)
     model = build_model(req.numerator, req.denominator, req.vertex_numerators, req.vertex_denominators, reference,
                         realisation)

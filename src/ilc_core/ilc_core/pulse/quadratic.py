@@ -23,6 +23,7 @@ tiny (n_S x n_S blocks) and are passed to Clarabel directly, without cvxpy (1.2 
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -59,12 +60,18 @@ class QuadraticStability:
         return f"the vertex polytope is not quadratically stable ({rate}){proof}"
 
 
-def _svec(M: np.ndarray) -> np.ndarray:
-    """Clarabel's PSD-triangle vector: upper triangle by columns, off-diagonal entries times sqrt 2."""
-    i, j = np.triu_indices(M.shape[0])
+@functools.cache
+def _triangle(n: int):
+    """Row, column and weight of Clarabel's PSD-triangle vector: upper triangle by columns, off-diagonals x sqrt 2."""
+    i, j = np.triu_indices(n)
     order = np.lexsort((i, j))
     i, j = i[order], j[order]
-    return np.where(i == j, 1.0, np.sqrt(2.0)) * M[i, j]
+    return i, j, np.where(i == j, 1.0, np.sqrt(2.0))
+
+
+def _svec(M: np.ndarray) -> np.ndarray:
+    i, j, w = _triangle(M.shape[0])
+    return w * M[i, j]
 
 
 def _sym_basis(n: int) -> list[np.ndarray]:

@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from ilc_core.pulse.era import era
 from ilc_core.pulse.h2 import h2_norm_sq, spectral_radius
@@ -38,13 +37,28 @@ def trapezoid(recipe: dict) -> np.ndarray:
     return np.array([*recipe["ramp_up"], *dwell, *recipe["ramp_down"]], dtype=float)
 
 
+def filter_from_rest(numerator, denominator, u) -> np.ndarray:
+    """y = (numerator(q) / denominator(q)) u from rest, descending powers of q (a shorter numerator is padded
+    on the left), denominator monic: the difference equation
+    y(k) = sum_j b_j u(k-j) - sum_(j>=1) a_j y(k-j), as scipy.signal.lfilter (whose import, 0.8 s, would be
+    most of the time of the requests that need no SDP)."""
+    den = np.asarray(denominator, dtype=float)
+    m = den.size
+    num = np.concatenate([np.zeros(m - np.size(numerator)), np.asarray(numerator, dtype=float)])
+    u = np.asarray(u, dtype=float)
+    u_pad, y_pad = np.concatenate([np.zeros(m - 1), u]), np.zeros(u.size + m - 1)
+    for k in range(u.size):
+        y_pad[k + m - 1] = num @ u_pad[k:k + m][::-1] - den[1:] @ y_pad[k:k + m - 1][::-1]
+    return y_pad[m - 1:]
+
+
 def surrogate_samples(numerator, denominator, recipe: dict) -> np.ndarray:
     """y_ref of the surrogate: y_std = H u_std over ``horizon`` samples, windowed after k_j."""
     horizon = int(recipe["horizon"])
     u = np.zeros(horizon)
     u_std = trapezoid(recipe)
     u[: u_std.size] = u_std
-    y = lfilter(numerator, denominator, u)
+    y = filter_from_rest(numerator, denominator, u)
     k = np.arange(horizon)
     k_j, tau = int(recipe["window_start"]), float(recipe["window_tau"])
     return np.where(k < k_j, y, y * np.exp(-(k - k_j) / tau))

@@ -65,3 +65,32 @@ def test_learner_hold_and_reset(procs, monitor, tmp_path):
     pub.publish(zero_trial(2, r))  # a fresh law again: the same first step as before
     monitor.wait_for(lambda: len(ffs()) == 5, 20, "feedforward after reset")
     np.testing.assert_array_equal(np.frombuffer(ffs()[4].input), learnt)
+
+
+def test_pulse_service_refuses_theorem1_and_reports_certificates(procs, monitor, tmp_path):
+    """Through the live design_pulse service: robust-common on the printed polytope is refused with the rate and
+    the pointer to robust-pdlf (issue 12); a Lemma 1 design carries nominal_bound, no gamma_upper (NaN), its
+    certificate as JSON, costs against the samples; the repeated request is answered from the cache with
+    cached = true and the original solve time."""
+    import json
+    import math
+
+    from ilc_msgs.srv import DesignPulse
+
+    log = open(tmp_path / "pulse_server.log", "w")
+    procs.start(node_command("pulse_server"), stdout=log, env={**procs.env, "ILC_CACHE_DIR": str(tmp_path / "cache")})
+    log.close()
+    refused = monitor.call(DesignPulse, "/design_pulse", DesignPulse.Request(method="robust-common",
+                                                                              plant_preset="khalate2012"), timeout=60)
+    assert not refused.success and list(refused.waveform) == []
+    assert ("Theorem 1 infeasible: the vertex polytope is not quadratically stable (common contraction rate "
+            "1.00089 > 1)") in refused.message and "robust-pdlf" in refused.message
+    assert json.loads(refused.certificate)["kind"] == "infeasible" and math.isnan(refused.gamma_upper)
+
+    req = DesignPulse.Request(method="nominal", plant_preset="khalate2012", reference_order=2)
+    first = monitor.call(DesignPulse, "/design_pulse", req, timeout=60)
+    assert first.success and not first.cached and math.isnan(first.gamma_upper)
+    assert first.nominal_cost <= first.nominal_bound and len(first.vertex_costs_samples) == 4
+    assert json.loads(first.certificate)["kind"] == "nominal" and first.grid_worst_case == first.gamma_lower
+    again = monitor.call(DesignPulse, "/design_pulse", req, timeout=60)
+    assert again.cached and again.solve_seconds == first.solve_seconds and list(again.waveform) == list(first.waveform)

@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-KEYS = {"waveform", "sample_time", "gamma_upper", "gamma_lower", "nominal_cost", "vertex_costs", "no_pulse_cost",
-        "status", "solve_seconds", "success", "message"}
+KEYS = {"waveform", "sample_time", "gamma_upper", "gamma_lower", "grid_worst_case", "nominal_bound", "nominal_cost",
+        "vertex_costs", "no_pulse_cost", "nominal_cost_samples", "vertex_costs_samples", "no_pulse_cost_samples",
+        "reference_fit_error", "certificate", "cached", "status", "solver_status", "solve_seconds", "success",
+        "message"}
 
 
 @pytest.fixture(scope="module")
@@ -29,20 +31,36 @@ def ilc(env, *args, timeout=180):
 
 
 def test_design_json_keys_and_cache_hit(env):
+    """Lemma 1: nominal_bound (certified for the returned samples) and no gamma_upper; a second process is
+    answered from the cache with cached = true and the original solve time."""
     first = ilc(env, "pulse", "design", "--method", "nominal", "--reference-order", "2", "--json")
     assert first.returncode == 0, first.stderr
     obj = json.loads(first.stdout)
-    assert KEYS <= set(obj)
-    assert obj["success"] and obj["status"] == "optimal"
+    assert set(obj) == KEYS
+    assert obj["success"] and obj["status"] == "optimal" and obj["cached"] is False
     assert len(obj["waveform"]) == 800 and obj["sample_time"] == pytest.approx(0.25e-6)
-    assert len(obj["vertex_costs"]) == 4
-    assert obj["nominal_cost"] == pytest.approx(obj["gamma_upper"], rel=1e-3)
-    assert obj["gamma_lower"] >= max(obj["vertex_costs"]) - 1e-9
+    assert len(obj["vertex_costs"]) == 4 == len(obj["vertex_costs_samples"])
+    assert obj["gamma_upper"] is None and obj["certificate"]["kind"] == "nominal"
+    assert obj["nominal_cost"] <= obj["nominal_bound"] <= obj["nominal_cost"] * (1 + 1e-3)
+    assert obj["gamma_lower"] == obj["grid_worst_case"] >= max(obj["vertex_costs"]) - 1e-9
     files = list(pathlib.Path(env["ILC_CACHE_DIR"]).glob("*.json"))
     assert len(files) == 1
     second = ilc(env, "pulse", "design", "--method", "nominal", "--reference-order", "2", "--json")
-    assert second.returncode == 0 and json.loads(second.stdout) == obj  # served from the cache, new process
+    assert second.returncode == 0
+    hit = json.loads(second.stdout)
+    assert hit["cached"] is True and {**hit, "cached": False} == obj  # same answer, same (original) solve_seconds
     assert files[0].stat().st_mtime == list(pathlib.Path(env["ILC_CACHE_DIR"]).glob("*.json"))[0].stat().st_mtime
+    text = ilc(env, "pulse", "design", "--method", "nominal", "--reference-order", "2")
+    assert text.returncode == 0 and "(cached)" in text.stdout and "against the reference samples" in text.stdout
+
+
+def test_design_robust_common_printed_polytope_is_refused_with_the_reason(env):
+    out = ilc(env, "pulse", "design", "--method", "robust-common", "--json")
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    obj = json.loads(out.stdout)
+    assert obj["success"] is False and obj["gamma_upper"] is None and obj["certificate"]["kind"] == "infeasible"
+    assert ("Theorem 1 infeasible: the vertex polytope is not quadratically stable (common contraction rate "
+            "1.00089 > 1)") in obj["message"] and "robust-pdlf" in out.stderr
 
 
 def test_design_fir_voltage_limit_and_vertices_file(env, tmp_path):
@@ -56,7 +74,7 @@ def test_design_fir_voltage_limit_and_vertices_file(env, tmp_path):
     assert len(obj["vertex_costs"]) == 3
     text = ilc(env, "pulse", "design", "--method", "fir", "--voltage-limit", "35", "--pulse-length", "40",
                "--vertices", str(verts))
-    assert text.returncode == 0 and "max |u| = 35 V" in text.stdout and "vertex costs:" in text.stdout
+    assert text.returncode == 0 and "max |u| = 35 V" in text.stdout and "against the reference samples" in text.stdout
 
 
 def test_design_with_reference_file(env, tmp_path):
@@ -71,6 +89,9 @@ def test_design_with_reference_file(env, tmp_path):
     assert out.returncode == 0, out.stderr
     obj = json.loads(out.stdout)
     assert obj["no_pulse_cost"] == pytest.approx(0.25 * 186.16, rel=1e-3)  # ||H_ref||^2 scales with the square
+    assert obj["no_pulse_cost_samples"] == pytest.approx(0.25 * float(y @ y), rel=1e-12)  # the samples given
+    assert obj["reference_fit_error"] == pytest.approx(0.075, abs=5e-4)
+    assert obj["gamma_upper"] is None and obj["grid_worst_case"] == obj["gamma_lower"]
     assert "reference realised by ERA order 8" in obj["message"]
 
 

@@ -1,6 +1,11 @@
-"""DesignPulse.Request (the real rosidl message) -> PulseRequest: vertex reshaping and its errors."""
+"""DesignPulse.Request (the real rosidl message) -> PulseRequest: vertex reshaping and its errors; the Response
+fields of DesignPulse.srv against design_pulse's result and the CLI's JSON."""
 
 from __future__ import annotations
+
+import math
+import pathlib
+import types
 
 import numpy as np
 import pytest
@@ -44,3 +49,39 @@ def test_vertex_values_that_do_not_fit_vertex_count_are_refused():
                                  vertex_count=2, vertex_numerators=[1.0] * 9, vertex_denominators=[1.0] * 10))
     with pytest.raises(PulseRequestError, match="vertex_count is 0"):
         to_pulse_request(request(plant_preset="khalate2012", vertex_denominators=[1.0]))
+
+
+def srv_response_fields() -> dict:
+    """Name -> type of the Response part of ilc_msgs/srv/DesignPulse.srv, read from the file itself."""
+    text = (pathlib.Path(__file__).resolve().parents[1] / "src/ilc_msgs/srv/DesignPulse.srv").read_text()
+    fields = {}
+    for line in text.split("---")[1].splitlines():
+        line = line.split("#")[0].strip()
+        if line:
+            kind, name = line.split()
+            fields[name] = kind
+    return fields
+
+
+def blank_response():
+    """A plain object with the srv's Response fields at their ROS defaults (fill_response works on any object)."""
+    defaults = {"bool": False, "string": "", "float64": 0.0, "float64[]": []}
+    return types.SimpleNamespace(**{name: defaults[kind] for name, kind in srv_response_fields().items()})
+
+
+@pytest.mark.parametrize("fields", [dict(method="fir", reference_order=2), dict(method="robust-common"),
+                                    dict(method="nope")])
+def test_service_json_equals_offline_json(fields):
+    """Every Response field design_pulse returns is declared in DesignPulse.srv and survives fill_response ->
+    response_dict unchanged: `ilc pulse request --json` prints what `ilc pulse design --json` prints (null for an
+    absent bound, the certificate as an object), for a design, the Theorem 1 refusal and an invalid request."""
+    from ilc_core.pulse.request import RESPONSE_FIELDS, PulseRequest, design_pulse
+    from ilc_nodes.cli.pulse import response_json
+    from ilc_nodes.pulse_msgs import fill_response, response_dict
+
+    assert set(srv_response_fields()) == set(RESPONSE_FIELDS)
+    result = design_pulse(PulseRequest(plant_preset="khalate2012", **fields), cache=False)
+    msg = fill_response(result, blank_response())
+    assert set(vars(msg)) == set(srv_response_fields())
+    assert response_dict(msg) == response_json(result)
+    assert fields["method"] != "fir" or (math.isnan(msg.gamma_upper) and msg.grid_worst_case > 0)

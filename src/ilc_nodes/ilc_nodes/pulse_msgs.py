@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -9,7 +10,10 @@ import numpy as np
 REQUEST_FIELDS = ("method", "plant_preset", "numerator", "denominator", "vertex_count", "vertex_numerators",
                   "vertex_denominators", "sample_time", "reference", "reference_order", "pulse_length",
                   "voltage_limit")
-ARRAY_RESPONSE_FIELDS = ("waveform", "vertex_costs")
+ARRAY_RESPONSE_FIELDS = ("waveform", "vertex_costs", "vertex_costs_samples")
+FLOAT_RESPONSE_FIELDS = ("sample_time", "gamma_upper", "gamma_lower", "grid_worst_case", "nominal_bound",
+                         "nominal_cost", "no_pulse_cost", "nominal_cost_samples", "no_pulse_cost_samples",
+                         "reference_fit_error", "solve_seconds")
 
 
 def to_pulse_request(msg):
@@ -39,26 +43,30 @@ def to_pulse_request(msg):
 
 
 def fill_response(result: dict, response):
-    """Copy a design_pulse result dict into a DesignPulse.Response (non-finite scalars -> NaN-safe)."""
+    """Copy a design_pulse result dict into a DesignPulse.Response: None (absent) numbers become NaN, the
+    certificate dict its JSON text ("" when None)."""
     response.success = bool(result.get("success", False))
     response.message = str(result.get("message", ""))
-    response.waveform = [float(x) for x in result.get("waveform", []) or []]
-    response.vertex_costs = [float(x) for x in result.get("vertex_costs", []) or []]
-    for name in ("sample_time", "gamma_upper", "gamma_lower", "nominal_cost", "no_pulse_cost", "solve_seconds"):
-        v = result.get(name, 0.0)
+    for name in ARRAY_RESPONSE_FIELDS:
+        setattr(response, name, [float(x) for x in result.get(name) or []])
+    for name in FLOAT_RESPONSE_FIELDS:
+        v = result.get(name)
         setattr(response, name, float(v) if v is not None else math.nan)
+    certificate = result.get("certificate")
+    response.certificate = json.dumps(certificate, allow_nan=False) if certificate is not None else ""
+    response.cached = bool(result.get("cached", False))
     response.solver_status = str(result.get("solver_status", ""))
     return response
 
 
 def response_dict(response) -> dict:
-    """A DesignPulse.Response as the JSON object of `ilc pulse design --json` (lists, floats)."""
-    out = {
-        "success": bool(response.success), "message": response.message, "waveform": list(response.waveform),
-        "sample_time": response.sample_time, "gamma_upper": response.gamma_upper,
-        "gamma_lower": response.gamma_lower, "nominal_cost": response.nominal_cost,
-        "vertex_costs": list(response.vertex_costs), "no_pulse_cost": response.no_pulse_cost,
-        "status": response.solver_status, "solver_status": response.solver_status,
-        "solve_seconds": response.solve_seconds,
-    }
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
+    """A DesignPulse.Response as the JSON object of `ilc pulse design --json` (lists, floats, NaN -> null, the
+    certificate parsed back into an object)."""
+    out = {"success": bool(response.success), "message": response.message, "cached": bool(response.cached),
+           "certificate": json.loads(response.certificate) if response.certificate else None,
+           "status": response.solver_status, "solver_status": response.solver_status}
+    out.update({name: list(getattr(response, name)) for name in ARRAY_RESPONSE_FIELDS})
+    for name in FLOAT_RESPONSE_FIELDS:
+        v = float(getattr(response, name))
+        out[name] = v if math.isfinite(v) else None
+    return out

@@ -2,7 +2,10 @@
 
 Requests run in a reentrant callback group on a multi-threaded executor, so a long SDP solve
 does not block other requests (a cached or invalid one is answered at once). Invalid requests
-get success=false and the specific reason; the node never dies on bad input.
+get success=false and the specific reason; the node never dies on bad input. The design modules
+(without cvxpy) and the default preset are loaded at start-up, so answers that need no SDP (a
+Theorem 1 request on a polytope that is not quadratically stable, a cache hit) come at once
+from the first request on.
 Parameters: threads (executor threads, default 4), cache (use the on-disk design cache).
 """
 
@@ -26,6 +29,7 @@ class PulseServerNode(Node):
 
         self.threads = int(self.declare_parameter("threads", 4).value)
         self.use_cache = bool(self.declare_parameter("cache", True).value)
+        _load_designer()
         self.create_service(DesignPulse, "design_pulse", self._on_request, callback_group=ReentrantCallbackGroup())
         cache = "on" if self.use_cache else "off"
         self.get_logger().info(f"design_pulse ready ({self.threads} threads, cache {cache})")
@@ -49,6 +53,15 @@ class PulseServerNode(Node):
         else:
             self.get_logger().error(f"design_pulse {request.method!r} rejected: {response.message}")
         return response
+
+
+def _load_designer() -> None:
+    """Import the designer and read the default preset once (the SDP solvers stay lazy)."""
+    from ilc_core.pulse import design  # noqa: F401
+    from ilc_core.pulse.presets import DEFAULT_PRESET
+    from ilc_core.pulse.request import PulseRequest
+
+    PulseRequest(method="nominal", plant_preset=DEFAULT_PRESET).validate()
 
 
 def main(args=None):

@@ -1,8 +1,9 @@
 """`ilc pulse design|sweep|request`: robust actuation pulses for the inkjet channel (Khalate et al.).
 
-design   offline design (ilc_core.pulse.request.design_pulse, on-disk cache); one JSON object with
-         waveform [V], sample_time [s], gamma_upper, gamma_lower, nominal_cost, vertex_costs, no_pulse_cost
-         (squared H2 costs [(m/s)^2]), status, solve_seconds [s], success, message.
+design   offline design (ilc_core.pulse.request.design_pulse, on-disk cache); one JSON object with the
+         DesignPulse response fields (request.RESPONSE_FIELDS: waveform [V], sample_time [s], gamma_upper,
+         gamma_lower, grid_worst_case, nominal_bound, costs against the realised reference and against the
+         samples [(m/s)^2], certificate, cached, ...) plus status (= solver_status); null where absent.
 sweep    drop-on-demand simulation (sim_plants.inkjet.dod): the designed pulses and the plain trapezoid
          fired as trains at each DoD frequency on the nominal channel and every vertex; ejection velocities
          and their spread.
@@ -109,13 +110,10 @@ def build_request(args):
 
 
 def response_json(result: dict) -> dict:
-    """The JSON object of `pulse design` (the DesignPulse Response; status = solver status)."""
-    keys = ("success", "message", "waveform", "sample_time", "gamma_upper", "gamma_lower", "nominal_cost",
-            "vertex_costs", "no_pulse_cost")
-    out = {k: result[k] for k in keys}
-    out.update(status=result["solver_status"], solver_status=result["solver_status"],
-               solve_seconds=result["solve_seconds"])
-    return out
+    """The JSON object of `pulse design` (the DesignPulse Response fields; status = solver status)."""
+    from ilc_core.pulse.request import RESPONSE_FIELDS
+
+    return {**{k: result[k] for k in RESPONSE_FIELDS}, "status": result["solver_status"]}
 
 
 def run_design(args) -> None:

@@ -57,12 +57,20 @@ def table(obj: dict) -> str:
     def g(key):
         return "n/a" if obj.get(key) is None else f"{obj[key]:.6g}"
 
+    def costs(key):
+        return ", ".join(f"{c:.6g}" for c in obj[key])
+
+    cert = obj.get("certificate") or {}
     lines = [f"{obj['message']}",
              f"waveform: {len(w)} samples, T = {obj['sample_time']:g} s, max |u| = {max(map(abs, w), default=0):.4g} V",
-             f"gamma upper {g('gamma_upper')}  lower {g('gamma_lower')}  nominal {g('nominal_cost')}  "
-             f"no pulse {g('no_pulse_cost')}",
-             f"vertex costs: {', '.join(f'{c:.6g}' for c in obj['vertex_costs'])}",
-             f"solver {obj['status']}, {g('solve_seconds')} s"]
+             f"certified: gamma upper {g('gamma_upper')}  nominal bound {g('nominal_bound')}  "
+             f"({cert.get('kind', 'none')}{': ' + cert['covers'] if 'covers' in cert else ''})",
+             f"grid worst case (gamma lower) {g('grid_worst_case')}",
+             f"against the realised reference (fit error {g('reference_fit_error')}): nominal {g('nominal_cost')}, "
+             f"no pulse {g('no_pulse_cost')}, vertices {costs('vertex_costs')}",
+             f"against the reference samples: nominal {g('nominal_cost_samples')}, no pulse "
+             f"{g('no_pulse_cost_samples')}, vertices {costs('vertex_costs_samples')}",
+             f"solver {obj['status']}, {g('solve_seconds')} s{' (cached)' if obj.get('cached') else ''}"]
     return "\n".join(lines)
 
 

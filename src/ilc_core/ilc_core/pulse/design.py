@@ -128,15 +128,19 @@ def _run_design(req, realisation) -> dict:
     if not np.all(np.isfinite(sol.A)) or radius >= 1.0:
         raise DesignError(f"{req.method}: the recovered filter is not Schur stable (pole modulus {radius:.6f}, "
                           f"condition {sol.condition:.3g})", sol.status)
-    F = (sol.A, sol.B, sol.C, sol.D)
+    u = model.input_scale
+    wave = truncate(sol.A, sol.B, u * sol.C, u * sol.D, req.pulse_length)
+    peak = float(np.max(np.abs(wave.samples)))
+    if req.voltage_limit and peak > req.voltage_limit:
+        raise DesignError(f"{req.method}: the pulse peaks at {peak:.4g} V > voltage_limit {req.voltage_limit:.4g} V; "
+                          "use method 'fir' for a voltage-bounded pulse", sol.status)
     nominal = req.method == "nominal"
     A_c, B_c = (model.A_S0[None], model.B_S0[None]) if nominal else (model.A_S, model.B_S)
     try:
-        cert = certify_waveform(F, A_c, B_c, model.C_S, (model.A_R, model.B_R, model.C_R), req.pulse_length)
+        cert = certify_waveform((sol.A, sol.B, sol.C, sol.D), A_c, B_c, model.C_S, (model.A_R, model.B_R, model.C_R),
+                                req.pulse_length)
     except CertificateError as exc:
         raise DesignError(f"{req.method}: the returned pulse could not be certified: {exc}", sol.status) from None
-    u = model.input_scale
-    wave = truncate(sol.A, sol.B, u * sol.C, u * sol.D, req.pulse_length)
     scale = model.ref_norm_sq  # physical cost = scale * design cost
     bound = cert.bound * scale
     w_grid = waveform_costs(wave.samples / u, (model.A_R, model.B_R, model.C_R), A_g, B_g, model.C_S) * scale
@@ -146,10 +150,6 @@ def _run_design(req, realisation) -> dict:
     if not float(np.max(covered)) <= bound * (1 + GRID_RTOL):
         raise DesignError(f"{req.method}: the certificate {bound:.6g} is contradicted by the exact cost "
                           f"{float(np.max(covered)):.6g} of the returned waveform", sol.status)
-    peak = float(np.max(np.abs(wave.samples)))
-    if req.voltage_limit and peak > req.voltage_limit:
-        raise DesignError(f"{req.method}: the pulse peaks at {peak:.4g} V > voltage_limit {req.voltage_limit:.4g} V; "
-                          "use method 'fir' for a voltage-bounded pulse", sol.status)
     certificate = _certificate(req, model, reference, sol, cert, stability)
     details = {"filter": {"A": sol.A, "B": sol.B, "C": u * sol.C, "D": u * sol.D, "order": sol.A.shape[0],
                           "pole_radius": radius, "recovery_condition": sol.condition},

@@ -98,10 +98,10 @@ def test_pulse_service_matches_offline_design_and_does_not_block(procs, monitor,
     assert resp.success and ref["success"], resp.message
     assert list(resp.waveform) == pytest.approx(ref["waveform"], rel=1e-6, abs=1e-9)
     assert resp.sample_time == ref["sample_time"] and resp.solver_status == ref["solver_status"]
-    for key in ("gamma_upper", "gamma_lower", "nominal_cost", "no_pulse_cost"):
+    for key in ("grid_worst_case", "gamma_lower", "nominal_cost", "no_pulse_cost"):
         assert getattr(resp, key) == pytest.approx(ref[key], rel=1e-6), key
     assert list(resp.vertex_costs) == pytest.approx(ref["vertex_costs"], rel=1e-6)
-    assert all(math.isfinite(c) for c in resp.vertex_costs) and resp.no_pulse_cost > resp.gamma_upper
+    assert all(math.isfinite(c) for c in resp.vertex_costs) and resp.no_pulse_cost > resp.grid_worst_case and math.isnan(resp.gamma_upper)
     assert server.poll() is None
 
 
@@ -127,9 +127,9 @@ def test_pulse_request_with_vertices_file_equals_offline_design(procs, ros_env, 
                                     vertex_denominators=vden.tolist()), cache=False)
     assert got["success"] and ref["success"], got["message"]
     preset = design_pulse(PulseRequest(method="fir", plant_preset="khalate2012"), cache=False)
-    assert got["gamma_upper"] < preset["gamma_upper"]  # the request's vertices were used, not the preset's
+    assert got["grid_worst_case"] < preset["grid_worst_case"]  # the request's vertices were used, not the preset's
     assert got["vertex_costs"] == pytest.approx(ref["vertex_costs"], rel=1e-6)
-    assert got["gamma_upper"] == pytest.approx(ref["gamma_upper"], rel=1e-6)
+    assert got["gamma_upper"] is None and got["grid_worst_case"] == pytest.approx(ref["grid_worst_case"], rel=1e-6)
     assert got["waveform"] == pytest.approx(ref["waveform"], rel=1e-6, abs=1e-9)
 
 

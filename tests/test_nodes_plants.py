@@ -101,7 +101,8 @@ def test_pulse_service_matches_offline_design_and_does_not_block(procs, monitor,
     for key in ("grid_worst_case", "gamma_lower", "nominal_cost", "no_pulse_cost"):
         assert getattr(resp, key) == pytest.approx(ref[key], rel=1e-6), key
     assert list(resp.vertex_costs) == pytest.approx(ref["vertex_costs"], rel=1e-6)
-    assert all(math.isfinite(c) for c in resp.vertex_costs) and resp.no_pulse_cost > resp.grid_worst_case and math.isnan(resp.gamma_upper)
+    assert all(math.isfinite(c) for c in resp.vertex_costs)
+    assert resp.no_pulse_cost > resp.grid_worst_case and math.isnan(resp.gamma_upper)
     assert server.poll() is None
 
 

@@ -7,7 +7,7 @@ uint8 STATE_HELD=3          # learning paused (~/hold service) or the last updat
 
 std_msgs/Header header      # stamp: when the update finished
 string plant                # plant name
-uint32 trial                # index of the trial that was just processed
+int64 trial                 # index of the trial that was just processed
 string law                  # learning law in use
 float64 error_rms           # [output units] RMS of e = r - y over the trial
 float64 error_max           # [output units] max |e| over the trial

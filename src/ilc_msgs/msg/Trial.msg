@@ -3,7 +3,7 @@
 
 std_msgs/Header header      # stamp: end of the trial; frame_id unused
 string plant                # plant name, e.g. "printhead", "murd-x", "inkjet" (sim_plants registry)
-uint32 trial                # index of this trial, 0-based
+int64 trial                 # index of this trial, 0-based (0 .. 2^31-1; int64 like feedforward_trial)
 float64 sample_time         # [s] sample time T of reference, input and output
 int64 feedforward_trial     # trial index of the Feedforward that was applied; -1 = the plant's initial input
 bool stale                  # true if the Feedforward for this trial did not arrive within the timeout

@@ -8,10 +8,9 @@ import sys
 
 import pytest
 import rclpy
+from ilc_topics.parameters import Param, ParameterError, declare
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-
-from ilc_topics.parameters import Param, ParameterError, declare
 
 SPECS = [Param("max_input", math.inf, "feedforward bound", unit="V", minimum=0.0),
          Param("count", 3, "trials", minimum=0, maximum=10),

@@ -6,7 +6,7 @@ import argparse
 import importlib.util
 import sys
 
-from ilc_nodes.cli import demo, experiment, identify, log, model, run
+from ilc_nodes.cli import demo, experiment, identify, learner, log, model, monitor, run
 from ilc_nodes.cli.common import CommandError, not_built
 
 DESCRIPTION = """\
@@ -20,6 +20,8 @@ commands:
   pulse design|request|sweep              robust actuation pulses for the inkjet channel
   demo                                    start plant, learner, pulse server and logger
   run NODE [--ros-args ...]               start one node (the local `ros2 run`)
+  monitor [NS] [--png FILE]               live trials of a learner (its learning_status)
+  learner reset|hold|resume [NS]          call a running learner's services
   log info|replay|export|plot|reindex PATH  inspect, republish, export, plot, repair MCAP trial logs
 """
 
@@ -40,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.set_defaults(func=not_built("pulse", 5))
     demo.register(sub)
     run.register(sub)
+    monitor.register(sub)
+    learner.register(sub)
     log.register(sub)
     identify.register(sub)
     return parser

@@ -8,21 +8,25 @@ every RK4 step the transition function (2.40) is evaluated on y = [h, Q] and the
 (2.43) applied before the next step (errata A6). An extra state integrates Q to the fluid
 volume outside the nozzle, V(t) = V(0) + int Q (equal to eq. 2.17 in build-up).
 
-The whole trial is one CasADi graph (an RK4 step mapped over the substeps of a sample, and
-the sample map accumulated over the trial), evaluated by CasADi's virtual machine.
+One RK4 step is one CasADi function of the state, the held input and the parameters; the
+trial runs it (substeps per sample, samples per trial) as compiled C, or in CasADi's virtual
+machine where no C compiler works (sim_plants.plant.StepLoop).
 Leaving the model's validity is recorded inside the graph (first time, location, reason)
 and raised as :class:`EjetValidityError` after the run.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
 
 from sim_plants.ejet import physics as ph
 from sim_plants.ejet.params import EjetParams, load_yaml
+from sim_plants.plant import StepLoop
 
 LOCATIONS = {1: "build-up", 2: "jetting", 3: "relaxation"}
 VALIDITY = {
@@ -83,13 +87,29 @@ def _rk4(f, x, dt):
     return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def step_function(p: EjetParams, dt: float) -> ca.Function:
+# The parameters the step reads (fields and derived properties of EjetParams), passed as its input theta so
+# that one compiled step serves every parameter set (model errors, identification candidates).
+THETA_NAMES = ("h_N", "Q_f", "V_h", "c_dE", "h_star", "a_h0", "b_h", "a_Q0", "a_Q1", "b_Q", "meniscus_rate",
+               "flow_inertance", "viscous_resistance", "rho", "g", "L", "gamma", "r_M", "epsilon", "c_Eeq", "h_eq",
+               "V_l")
+
+
+def theta(p: EjetParams) -> np.ndarray:
+    """The values of THETA_NAMES for the parameters p (SI units)."""
+    return np.array([float(getattr(p, name)) for name in THETA_NAMES])
+
+
+@functools.cache
+def step_function(dt: float) -> ca.Function:
     """One RK4 step of the automaton with transition, reset and validity bookkeeping.
 
-    (z[9], w[2]) -> z_next, with w = [V(t)^2, V(t - d T_s)^2] held over the step.
+    (z[9], w[2], theta) -> (z_next, z_next), with w = [V(t)^2, V(t - d T_s)^2] held over the step and
+    theta = :func:`theta` of the parameters.
     """
     z = ca.SX.sym("z", _N_Z)
     w = ca.SX.sym("w", 2)
+    th = ca.SX.sym("theta", len(THETA_NAMES))
+    p = SimpleNamespace(**{name: th[i] for i, name in enumerate(THETA_NAMES)})
     x, loc, vol, t, t_bad, why, loc_bad = z[0:3], z[3], z[4], z[5], z[6], z[7], z[8]
     V2, V2_d = w[0], w[1]
     in2 = loc == 2
@@ -117,9 +137,14 @@ def step_function(p: EjetParams, dt: float) -> ca.Function:
     reason = ca.if_else(h_n <= p.h_N, 1, ca.if_else(bad_field, 2, ca.if_else(ca.logic_and(enter, loc == 3), 3, 0)))
     first = ca.logic_and(t_bad < 0, reason > 0)
     t_n = t + dt
-    z_n = ca.vertcat(x_n, loc_n, vol_n, t_n, ca.if_else(first, t_n, t_bad), ca.if_else(first, reason, why),
-                     ca.if_else(first, loc_n, loc_bad))
-    return ca.Function("ejet_rk4_step", [z, w], [z_n])
+    z_n = ca.cse(ca.vertcat(x_n, loc_n, vol_n, t_n, ca.if_else(first, t_n, t_bad), ca.if_else(first, reason, why),
+                            ca.if_else(first, loc_n, loc_bad)))   # shared subexpressions computed once
+    return ca.Function("ejet_rk4_step", [z, w, th], [z_n, z_n])
+
+
+@functools.cache
+def _step_loop(dt: float, backend: str) -> StepLoop:
+    return StepLoop(step_function(dt), backend)
 
 
 class TruthSimulator:
@@ -133,10 +158,12 @@ class TruthSimulator:
         Samples per trial; the trial lasts n_samples T_s (293 samples = 14.65 ms).
     sample_time, rk4_step : float, optional
         T_s and the RK4 step [s] (params.yaml: 50 us, 100 ns); T_s must be a multiple.
+    backend : {"auto", "compiled", "vm"}
+        How :func:`step_function` runs over a trial (:class:`sim_plants.plant.StepLoop`).
     """
 
     def __init__(self, params: EjetParams, n_samples: int, sample_time: float | None = None,
-                 rk4_step: float | None = None):
+                 rk4_step: float | None = None, backend: str = "auto"):
         sim = load_yaml()["simulation"]
         self.params = params
         self.sample_time = float(sim["sample_time"] if sample_time is None else sample_time)
@@ -149,12 +176,8 @@ class TruthSimulator:
             raise ValueError("a trial needs at least 2 samples")
         if not params.h_eq >= params.h_star:
             raise EjetValidityError(4, 1, 0.0)
-        step = step_function(params, self.rk4_step)
-        z, w = ca.MX.sym("z", _N_Z), ca.MX.sym("w", 2)
-        inner = step.mapaccum("substeps", self.substeps)
-        zs = inner(z, ca.repmat(w, 1, self.substeps))
-        sample = ca.Function("ejet_sample", [z, w], [zs[:, -1]])
-        self._trial = sample.mapaccum("ejet_trial", self.n_samples - 1)
+        self.stepper = _step_loop(self.rk4_step, backend)
+        self.theta = theta(params)
 
     def initial_state(self) -> np.ndarray:
         p = self.params
@@ -174,9 +197,9 @@ class TruthSimulator:
             raise ValueError(f"V^2 must be {self.n_samples} finite non-negative samples")
         d = int(p.delay)
         V2_hist = np.concatenate([np.full(d, p.V_l**2), V2])[: self.n_samples]  # V(t - d T_s)^2, V_l before t=0
-        W = np.vstack([V2, V2_hist])[:, : self.n_samples - 1]
+        W = np.column_stack([V2, V2_hist])[: self.n_samples - 1]
         z0 = self.initial_state()
-        Z = np.hstack([z0[:, None], np.asarray(self._trial(z0, W))])
+        Z = np.vstack([z0, self.stepper.run(z0, W, self.theta, self.substeps)]).T
         if Z[6, -1] >= 0:
             raise EjetValidityError(int(Z[7, -1]), int(Z[8, -1]), float(Z[6, -1]))
         loc = np.rint(Z[3]).astype(int)

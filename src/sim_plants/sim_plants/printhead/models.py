@@ -9,20 +9,23 @@ gain switches on the previous error (5.66), realised with the error-memory state
   feedforward u, output the position, affine term F_k driven by the reference.
 * ``TruthLoop`` simulates the 1 ms truth closed loop with process noise at the plant input,
   the encoder grid and measurement noise at its output; the controller sees the measured
-  (noisy) position (A33).
+  (noisy) position (A33). Its one step is the CasADi function :func:`truth_step`, run over
+  the trial as compiled C (or in CasADi's virtual machine without a compiler).
 """
 
 from __future__ import annotations
 
-import operator
+import functools
 import pathlib
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 import yaml
 from scipy.signal import zpk2ss
 
 from ilc_core.inversion.pwa import PWAModel
+from sim_plants.plant import StepLoop
 
 PARAMS = yaml.safe_load(pathlib.Path(__file__).with_name("params.yaml").read_text())
 
@@ -100,6 +103,50 @@ def control_model(reference: np.ndarray, zeros: str = "zeros") -> PWAModel:
                     signatures=(((1, 1),), ((1, 0), (0, 1))))                         # (5.75)
 
 
+def _round_half_even(x):
+    """x rounded to the nearest whole number, ties to even (Python's round), for CasADi symbols."""
+    f = ca.floor(x)
+    d = x - f                                   # exact: f is the whole part of x
+    return f + ca.if_else(d > 0.5, 1.0, ca.if_else(d == 0.5, ca.fabs(ca.fmod(f, 2.0)), 0.0))
+
+
+@functools.cache
+def truth_step(n_plant: int) -> ca.Function:
+    """One truth-rate step of the closed loop (x, w, theta) -> (x_next, [y, y_meas]).
+
+    x = [plant state (n_plant), controller state (3)]; w = [r_k, u_k + w_c,k, w_y,k] (reference [m],
+    feedforward plus process noise [V], measurement noise [m]); theta = :meth:`TruthLoop.theta`.
+    The position is rounded to the encoder grid (resolution 0: no encoder), the measurement noise added, and
+    the controller (5.67)-(5.69) in the location of its error memory (5.66) sees the measured position (A33).
+    """
+    x, w = ca.SX.sym("x", n_plant + 3), ca.SX.sym("w", 3)
+    th = ca.SX.sym("theta", n_plant * n_plant + 2 * n_plant + 9 + 3 + 6 + 2 + 2)
+    Ap, Bp, Cp, Ac, Bc, Cc, Dc, e_switch, res = _unpack(th, n_plant)
+    xp, xc = x[:n_plant], x[n_plant:]
+    y = ca.mtimes(Cp, xp)
+    y_meas = ca.if_else(res > 0, res * _round_half_even(y / res), y) + w[2]
+    e = w[0] - y_meas
+    high = ca.fabs(xc[2]) > e_switch                                              # location 2, (5.66)
+    cmd = ca.if_else(high, ca.mtimes(Cc[1, :], xc) + Dc[1] * e, ca.mtimes(Cc[0, :], xc) + Dc[0] * e) + w[1]
+    x_next = ca.vertcat(ca.mtimes(Ap, xp) + Bp * cmd, ca.mtimes(Ac, xc) + Bc * e)   # plant; (5.67)
+    return ca.Function("printhead_truth_step", [x, w, th], [x_next, ca.vertcat(y, y_meas)])
+
+
+def _unpack(theta, n: int):
+    """The blocks of theta: A_p (n x n), B_p, C_p, A_C (3 x 3), B_C, C_C (2 x 3), D_C (2), e_switch, resolution."""
+    sizes = [(n, n), (n, 1), (1, n), (3, 3), (3, 1), (2, 3), (2, 1)]
+    out, at = [], 0
+    for rows, cols in sizes:
+        out.append(ca.reshape(theta[at:at + rows * cols], rows, cols))
+        at += rows * cols
+    return (*out, theta[at], theta[at + 1])
+
+
+@functools.cache
+def _truth_loop(n_plant: int, backend: str) -> StepLoop:
+    return StepLoop(truth_step(n_plant), backend)
+
+
 class TruthLoop:
     """The 1 ms truth closed loop (Table 5.1 truth column) with noise and encoder.
 
@@ -111,15 +158,25 @@ class TruthLoop:
         Round the position to the encoder grid before the measurement noise is added.
     gain_scale : float
         Factor on the truth plant gain (``--model-error`` E gives 1 + E; 1 is Table 5.1).
+    backend : {"auto", "compiled", "vm"}
+        How :func:`truth_step` runs over a trial (:class:`sim_plants.plant.StepLoop`).
     """
 
-    def __init__(self, noise: bool = True, encoder: bool = True, gain_scale: float = 1.0):
+    def __init__(self, noise: bool = True, encoder: bool = True, gain_scale: float = 1.0, backend: str = "auto"):
         col = dict(PARAMS["truth"], gain=float(PARAMS["truth"]["gain"]) * gain_scale)
         self.plant, self.ctrl = plant(col), controller(col)
         nz = PARAMS["noise"]
         self.process_std = float(nz["process_std"]) if noise else 0.0
         self.measurement_std = float(nz["measurement_std"]) if noise else 0.0
         self.resolution = float(nz["encoder_resolution"]) if encoder else 0.0
+        self.stepper = _truth_loop(self.plant.B.size, backend)
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Parameters of :func:`truth_step`: matrices column-major (CasADi's order), e_switch [m], resolution [m]."""
+        p, c = self.plant, self.ctrl
+        blocks = (p.A, p.B, p.C, c.A, c.B, c.C, c.D, [c.e_switch, self.resolution])
+        return np.concatenate([np.ravel(b, order="F") for b in blocks])
 
     def simulate(self, reference: np.ndarray, u: np.ndarray, rng: np.random.Generator | None):
         """True and measured positions [m] for reference r and feedforward u [V] at 1 ms.
@@ -130,25 +187,6 @@ class TruthLoop:
         n = u.size
         w_c = self.process_std * rng.standard_normal(n) if self.process_std else np.zeros(n)
         w_y = self.measurement_std * rng.standard_normal(n) if self.measurement_std else np.zeros(n)
-        p, c = self.plant, self.ctrl
-        # Plain Python floats: this loop is sequential (the switched controller), and numpy's
-        # per-call overhead on 3..5-element vectors dominated it (4x slower; same results to ~1e-10 relative).
-        Ap, Bp, Cp = p.A.tolist(), p.B.tolist(), p.C.tolist()
-        Ac, Bc, Cc, Dc = c.A.tolist(), c.B.tolist(), c.C.tolist(), c.D.tolist()
-        plant_rows, ctrl_rows = list(zip(Ap, Bp)), list(zip(Ac, Bc))
-        xp, xc = [0.0] * len(Bp), [0.0, 0.0, 0.0]
-        y_true, y_meas = [0.0] * n, [0.0] * n
-        res, e_switch, mul = self.resolution, c.e_switch, operator.mul
-        r, uw, wy = np.asarray(reference, float).tolist(), (u + w_c).tolist(), w_y.tolist()
-        for k in range(n):
-            y = sum(map(mul, Cp, xp))
-            y_true[k] = y
-            ym = (res * round(y / res) if res else y) + wy[k]
-            y_meas[k] = ym
-            e = r[k] - ym
-            q = 0 if abs(xc[2]) <= e_switch else 1  # c.location (5.66), inlined
-            cmd = sum(map(mul, Cc[q], xc)) + Dc[q] * e + uw[k]
-            xp = [sum(map(mul, row, xp)) + b * cmd for row, b in plant_rows]
-            xc = [sum(map(mul, row, xc)) + b * e for row, b in ctrl_rows]
-        y_true, y_meas = np.array(y_true), np.array(y_meas)
-        return y_true, y_meas
+        W = np.column_stack([np.asarray(reference, dtype=float), u + w_c, w_y])
+        Y = self.stepper.run(np.zeros(self.plant.B.size + 3), W, self.theta)
+        return Y[:, 0].copy(), Y[:, 1].copy()

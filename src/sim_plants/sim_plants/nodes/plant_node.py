@@ -1,18 +1,24 @@
 """Generic plant node: runs trial after trial of a truth simulation and publishes each Trial.
 
 Trial k runs with the Feedforward for k; if it does not arrive within ``feedforward_timeout``
-the latest valid one is applied and the trial is marked stale (before any arrives: the
-plant's initial input, zeros or the start-up pulse, feedforward_trial = -1). Feedforward that
-does not fit the plant (wrong plant name / length / sample time, non-finite samples) is
-rejected with a logged reason and never applied.
+the newest valid input for a trial not after k is applied and the trial is marked stale (before
+any arrives: the plant's initial input, zeros or the start-up pulse, feedforward_trial = -1).
+Feedforward that does not fit the plant (wrong plant name / length / sample time, non-finite
+samples, a trial index more than ``max_trial_lead`` ahead, sim_plants.nodes.inputs) is
+rejected with a logged reason and never applied. More than one publisher of ``feedforward`` is
+warned about, naming them (once, and again when the set changes).
 
-Parameters: plant (a built-in plant) or model_file (a plant description file: its truth block is
-simulated, docs/your_machine.md), seed, model_error (NaN = the plant's documented value), reference_file,
-n_trials (0 = until stopped), feedforward_timeout [s], trial_period [s] (0 = as fast as
-feedforward arrives), wait_for_subscribers (start trial 0 once `trial` has that many
-subscribers), input_min / input_max (NaN = the plant's limits); the murd main adds axis
-(x|y|z -> plant murd-<axis>); inkjet_channel adds pulse_method ('' = none), pulse_preset,
-pulse_length (0 = the method's default), pulse_service, pulse_timeout [s].
+Start trial (``start_trial``, issue 13 item 7): -1 (default) resynchronises with the learner:
+once ``trial`` has ``wait_for_subscribers`` subscribers the node waits (at most
+``feedforward_timeout``) for the learner's latest Feedforward (transient-local) and starts at
+its trial index; without a publisher of ``feedforward`` it starts at 0 after 0.5 s. Publishers
+announcing different indices are a start-up error. An explicit index >= 0 starts there.
+
+After ``n_trials`` trials the node stays up by default (its transient-local Trial history still
+serves a restarted learner or a late logger, and ``ilc demo`` stops its graph itself); with
+``exit_when_done`` it exits with status 0 once every subscriber acknowledged the trials. A
+failing truth simulation (an exception or a non-finite output) ends the node with an ERROR
+line and exit status 1. Parameters: sim_plants.nodes.plant_params (docs/nodes.md).
 
 Start-up pulse (inkjet_channel, pulse_method set): at start-up the node asks the design_pulse
 service for a pulse of that method for its channel (voltage_limit = its input limit), zero-pads
@@ -30,12 +36,23 @@ import time
 
 import numpy as np
 import rclpy
-from ilc_topics.qos import FEEDFORWARD_SUB_QOS, TRIAL_QOS
+from ilc_topics.parameters import ParameterError, declare, init_or_exit
+from ilc_topics.qos import FEEDFORWARD_SUB_QOS, FEEDFORWARD_TOPIC, TRIAL_QOS
 from ilc_topics.validation import feedforward_problem, from_field, to_array
-from rclpy.executors import ExternalShutdownException
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from sim_plants.nodes.inputs import TrialInputs
+from sim_plants.nodes.plant_params import check_pulse, input_limits, plant_specs
 from sim_plants.registry import get_setup
+
+NO_PUBLISHER_WAIT = 0.5  # [s] resynchronisation gives up this early when nobody publishes feedforward
+PUBLISHER_CHECK_PERIOD = 1.0  # [s] how often the publishers of feedforward are counted
+
+
+class SimulationError(RuntimeError):
+    """The truth simulation failed in the trial loop (it ends the node, exit status 1)."""
 
 
 class PlantNode(Node):
@@ -44,58 +61,49 @@ class PlantNode(Node):
         from ilc_msgs.msg import Feedforward, Trial
 
         self._Trial = Trial
-        p = self.declare_parameter
-        plant = p("plant", default_plant).value
-        if axis is not None:
-            axis = p("axis", axis).value
-            if axis not in ("x", "y", "z"):
-                raise ValueError(f"axis must be x, y or z, got {axis!r}")
-            plant = f"{plant}-{axis}"
-        model_file = p("model_file", "").value
-        self.seed = int(p("seed", 0).value)
-        model_error = float(p("model_error", math.nan).value)
-        reference_file = p("reference_file", "").value
-        self.n_trials = int(p("n_trials", 0).value)
-        self.timeout = float(p("feedforward_timeout", 1.0).value)
-        self.period = float(p("trial_period", 0.0).value)
-        self.wait_subscribers = int(p("wait_for_subscribers", 1).value)
-        input_min = float(p("input_min", math.nan).value)
-        input_max = float(p("input_max", math.nan).value)
-        self.pulse_method = p("pulse_method", "").value if default_plant == "inkjet" else ""
-        if default_plant == "inkjet":
-            self.pulse_preset = p("pulse_preset", "khalate2012").value
-            self.pulse_length = int(p("pulse_length", 0).value)
-            self.pulse_service = p("pulse_service", "/design_pulse").value
-            self.pulse_timeout = float(p("pulse_timeout", 120.0).value)
+        v = declare(self, plant_specs(default_plant, axis, inkjet=default_plant == "inkjet"))
+        plant = v["plant"] if axis is None else f"{v['plant']}-{v['axis']}"
+        self.seed = v["seed"]
+        self.n_trials, self.exit_when_done = v["n_trials"], v["exit_when_done"]
+        self.start_trial = v["start_trial"]
+        self.timeout, self.period = v["feedforward_timeout"], v["trial_period"]
+        self.wait_subscribers = v["wait_for_subscribers"]
+        self.pulse_method = v.get("pulse_method", "")
+        self.pulse_preset, self.pulse_length = v.get("pulse_preset"), v.get("pulse_length")
+        self.pulse_service, self.pulse_timeout = v.get("pulse_service"), v.get("pulse_timeout")
 
-        if model_file:
+        if v["model_file"]:
             from sim_plants.described.setup import DescribedSetup
 
-            self.setup = DescribedSetup(model_file)
+            self.setup = DescribedSetup(v["model_file"])
+            plant = self.setup.name
         else:
             self.setup = get_setup(plant)
-        plant = self.setup.name if model_file else plant
         self.plant = plant
-        self.reference = self.setup.reference(reference_file or None)
-        self.truth = self.setup.truth(self.reference, seed=self.seed,
-                                      model_error=None if math.isnan(model_error) else model_error)
-        lo, hi = self.truth.input_limits
-        self.truth.input_limits = (lo if math.isnan(input_min) else input_min,
-                                   hi if math.isnan(input_max) else input_max)
+        self.reference = self.setup.reference(v["reference_file"] or None)
+        model_error = None if math.isnan(v["model_error"]) else v["model_error"]
+        self.truth = self.setup.truth(self.reference, seed=self.seed, model_error=model_error)
+        self.truth.input_limits = input_limits(v, self.truth.input_limits)
         self.n = self.reference.size
+        check_pulse(v, self.n)
         self.sample_time = float(self.truth.sample_time)
         self._reference_field = to_array(self.reference)
 
         self._cond = threading.Condition()
-        self._ffs: dict[int, np.ndarray] = {}
-        self._latest: tuple[int, np.ndarray] = (-1, np.zeros(self.n))
+        self._inputs = TrialInputs(np.zeros(self.n), v["max_trial_lead"])
+        self._announced: list[int] = []  # trial indices of the valid Feedforward received before the start
         self._running = True
+        self.finished = threading.Event()
+        self.failure = ""
         self.trials_done = 0
         self.rejected = 0
         self.startup_pulse: np.ndarray | None = None  # trial 0's input when pulse_method is set
+        self._ff_publishers: list[str] = []
 
         self.pub = self.create_publisher(Trial, "trial", TRIAL_QOS)
-        self.create_subscription(Feedforward, "feedforward", self._on_feedforward, FEEDFORWARD_SUB_QOS)
+        self.create_subscription(Feedforward, FEEDFORWARD_TOPIC, self._on_feedforward, FEEDFORWARD_SUB_QOS)
+        self._ff_topic = self.resolve_topic_name(FEEDFORWARD_TOPIC)
+        self.create_timer(PUBLISHER_CHECK_PERIOD, self._check_publishers)
         self.get_logger().info(
             f"plant {plant}: N={self.n}, T={self.sample_time:g} s, seed {self.seed}, "
             f"input limits {self.truth.input_limits}, n_trials {self.n_trials or 'unlimited'}")
@@ -126,30 +134,41 @@ class PlantNode(Node):
         problem = feedforward_problem(self.plant, self.n, self.plant, u, resp.sample_time, self.sample_time)
         if problem:
             raise RuntimeError(f"pulse from design_pulse unusable: {problem}")
-        self._latest = (-1, u)
-        self.startup_pulse = u
+        with self._cond:
+            self._inputs.fallback = (-1, u)
+            self._inputs.discard(0)  # a learner's input for trial 0 that came before the pulse
+            self.startup_pulse = u
         self.get_logger().info(f"start-up pulse from {self.pulse_service} ({self.pulse_method}): "
                                f"{pulse.size} samples (zero-padded to {self.n}), max |u| {np.max(np.abs(u)):.4g} V")
 
     # --- callbacks: wiring only ---------------------------------------------------------------
     def _on_feedforward(self, msg) -> None:
+        k = int(msg.trial)
         u = from_field(msg.input)
         problem = feedforward_problem(self.plant, self.n, msg.plant, u, msg.sample_time, self.sample_time)
-        if problem:
-            self.rejected += 1
-            self.get_logger().error(f"rejected feedforward for trial {msg.trial}: {problem}")
-            return
-        k = int(msg.trial)
-        if k == 0 and self.startup_pulse is not None:
-            self.get_logger().info("feedforward for trial 0 not applied: trial 0 runs the start-up pulse")
-            return
         with self._cond:
-            self._ffs[k] = u
-            for old in [j for j in self._ffs if j < k - 20]:
-                del self._ffs[old]
-            if k >= self._latest[0]:
-                self._latest = (k, u)
+            if not problem and self._inputs.current is None:
+                self._announced.append(k)
+            if not problem and k == 0 and self.startup_pulse is not None:
+                self.get_logger().info("feedforward for trial 0 not applied: trial 0 runs the start-up pulse")
+                return
+            problem = problem or self._inputs.offer(k, u)
             self._cond.notify_all()
+        if problem:
+            self._reject(f"rejected feedforward for trial {k}: {problem}")
+
+    def _reject(self, reason: str) -> None:
+        self.rejected += 1
+        self.get_logger().error(reason)  # the one ERROR call site of a refused Feedforward
+
+    def _check_publishers(self) -> None:
+        """Warn when more than one node publishes feedforward (once per set of publishers)."""
+        names = self._publisher_names()
+        if len(names) > 1 and names != self._ff_publishers:
+            self.get_logger().warning(
+                f"{len(names)} publishers of {self._ff_topic}: {', '.join(names)}; one learner must drive "
+                "this plant (a second learner in this namespace, or a foreign source?)")
+        self._ff_publishers = names if len(names) > 1 else []
 
     # --- the trial loop (worker thread) -------------------------------------------------------
     def stop(self) -> None:
@@ -157,74 +176,147 @@ class PlantNode(Node):
             self._running = False
             self._cond.notify_all()
 
-    def _feedforward_for(self, k: int):
-        if k == 0 and self.startup_pulse is not None:
-            return self.startup_pulse, -1, False
-        with self._cond:
-            self._cond.wait_for(lambda: k in self._ffs or not self._running, timeout=self.timeout)
-            if k in self._ffs:
-                return self._ffs[k], k, False
-            j, u = self._latest
-            return u, j, True
-
     def loop(self) -> None:
+        """The worker thread: trials until n_trials, a stop or a simulation failure."""
         try:
             self._loop()
-        except Exception as exc:  # a simulation error must be visible, not a silent dead thread
-            self.get_logger().fatal(f"trial loop stopped: {exc!r}")
-            raise
+        except (SimulationError, ParameterError) as exc:
+            self._fail(str(exc))
+        except Exception as exc:  # noqa: BLE001 - a simulation error ends the node, never a silent dead thread
+            if self._running and self.context.ok():
+                self._fail(f"trial loop stopped: {type(exc).__name__}: {exc}")
+            # else: a normal stop (SIGINT/SIGTERM) shut the context down under a publish: nothing to report
+        finally:
+            self.finished.set()  # the main thread sees it within one spin (0.2 s)
+
+    def _fail(self, reason: str) -> None:
+        self.failure = reason
+        self.get_logger().error(reason)
 
     def _loop(self) -> None:
         while self._running and self.pub.get_subscription_count() < self.wait_subscribers:
             time.sleep(0.02)
-        k = 0
-        while self._running and (self.n_trials == 0 or k < self.n_trials):
+        if not self._running:
+            return
+        k = self._first_trial()
+        last = None if self.n_trials == 0 else k + self.n_trials
+        while self._running and (last is None or k < last):
             t0 = time.monotonic()
             u, ff_trial, stale = self._feedforward_for(k)
             if not self._running:
-                break
-            result = self.truth.run_trial(u)
-            msg = self._Trial()
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.plant = self.plant
-            msg.trial = k
-            msg.sample_time = self.sample_time
-            msg.feedforward_trial = ff_trial
-            msg.stale = stale
-            msg.reference = self._reference_field
-            msg.input = to_array(result.input)
-            msg.output = to_array(result.output)
-            self.pub.publish(msg)
-            if stale:
-                self.get_logger().warning(f"trial {k}: no feedforward for it within {self.timeout:g} s; "
-                                          f"applied the one for trial {ff_trial} (stale)")
-            if result.saturated_samples:
-                self.get_logger().warning(f"trial {k}: {result.saturated_samples} input sample(s) saturated")
+                return
+            self._publish(k, u, ff_trial, stale)
             k += 1
-            self.trials_done = k
+            self.trials_done += 1
             rest = self.period - (time.monotonic() - t0)
             if rest > 0:
                 with self._cond:
                     self._cond.wait_for(lambda: not self._running, timeout=rest)
         if self._running:
-            self.get_logger().info(f"plant {self.plant}: {k} trials done")
+            self._done()
+
+    def _first_trial(self) -> int:
+        """The index of the first trial: start_trial, or the learner's latest Feedforward (item 7)."""
+        if self.start_trial >= 0:
+            k, how = self.start_trial, "start_trial"
+        else:
+            k, how = self._resync()
+        with self._cond:
+            refused = self._inputs.begin(k)
+        for reason in refused:
+            self._reject(reason)
+        self.get_logger().info(f"plant {self.plant}: first trial {k} ({how})")
+        return k
+
+    def _resync(self) -> tuple[int, str]:
+        deadline = time.monotonic() + self.timeout
+        give_up = time.monotonic() + NO_PUBLISHER_WAIT
+        with self._cond:
+            while self._running:
+                publishers = self.count_publishers(self._ff_topic)
+                now = time.monotonic()
+                if (publishers and len(self._announced) >= publishers) or now >= deadline \
+                        or (not publishers and now >= give_up):
+                    break
+                self._cond.wait(timeout=0.05)
+            announced = sorted(set(self._announced))
+        if not announced:
+            return 0, "no Feedforward to resynchronise from"
+        if len(announced) > 1 and self.count_publishers(self._ff_topic) > 1:
+            raise ParameterError(
+                f"cannot resynchronise: the publishers of {self._ff_topic} ({', '.join(self._publisher_names())}) "
+                f"announce trials {', '.join(map(str, announced))}; stop the foreign publisher or set start_trial")
+        return self._announced[-1], "resynchronised with the latest Feedforward"
+
+    def _publisher_names(self) -> list[str]:
+        return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                      for i in self.get_publishers_info_by_topic(self._ff_topic))
+
+    def _feedforward_for(self, k: int):
+        if k == 0 and self.startup_pulse is not None:
+            return self.startup_pulse, -1, False
+        with self._cond:
+            refused = self._inputs.begin(k)
+            self._cond.wait_for(lambda: self._inputs.has(k) or not self._running, timeout=self.timeout)
+            taken = self._inputs.take(k)
+        for reason in refused:
+            self._reject(reason)
+        return taken
+
+    def _publish(self, k: int, u: np.ndarray, ff_trial: int, stale: bool) -> None:
+        result = self.truth.run_trial(u)
+        bad = np.flatnonzero(~np.isfinite(result.output))
+        if bad.size:
+            raise SimulationError(f"trial {k}: the truth simulation of {self.plant} gave {bad.size} non-finite "
+                                  f"output sample(s), first at k={bad[0]} (model_error too large?)")
+        msg = self._Trial()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.plant = self.plant
+        msg.trial = k
+        msg.sample_time = self.sample_time
+        msg.feedforward_trial = ff_trial
+        msg.stale = stale
+        msg.reference = self._reference_field
+        msg.input = to_array(result.input)
+        msg.output = to_array(result.output)
+        self.pub.publish(msg)
+        if stale:
+            self.get_logger().warning(f"trial {k}: no feedforward for it within {self.timeout:g} s; "
+                                      f"applied the one for trial {ff_trial} (stale)")
+        if result.saturated_samples:
+            self.get_logger().warning(f"trial {k}: {result.saturated_samples} input sample(s) saturated")
+
+    def _done(self) -> None:
+        if not self.exit_when_done:
+            self.get_logger().info(f"plant {self.plant}: {self.trials_done} trials done; staying up (its Trial "
+                                   "history serves a late learner or logger; exit_when_done:=true exits)")
+            return
+        acked = self.pub.wait_for_all_acked(Duration(seconds=self.timeout))
+        self.get_logger().info(f"plant {self.plant}: {self.trials_done} trials done; exiting"
+                               + ("" if acked else f" (not every subscriber acknowledged within {self.timeout:g} s)"))
 
 
 def run(default_plant: str = "lag", node_name: str = "plant", axis: str | None = None, args=None) -> int:
-    rclpy.init(args=args)
+    """Run one plant node until stopped, done (exit_when_done) or failed; the exit status."""
+    init_or_exit(node_name, args)
     node = None
     worker = None
     try:
         node = PlantNode(default_plant, node_name, axis)
         node.fetch_pulse()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
         worker = threading.Thread(target=node.loop, name="trials", daemon=True)
         worker.start()
-        rclpy.spin(node)
+        while not (node.finished.is_set() and (node.failure or node.exit_when_done)):
+            executor.spin_once(timeout_sec=0.2)
+        return 1 if node.failure else 0
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (KeyError, ValueError, OSError, RuntimeError) as exc:
+        return 0
+    except KeyError as exc:
+        print(f"{node_name}: {exc.args[0]}", file=sys.stderr)
+    except (ValueError, OSError, RuntimeError) as exc:
         print(f"{node_name}: {exc}", file=sys.stderr)
-        return 1
     finally:
         if node is not None:
             node.stop()
@@ -233,7 +325,7 @@ def run(default_plant: str = "lag", node_name: str = "plant", axis: str | None =
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-    return 0
+    return 1
 
 
 def main(args=None):

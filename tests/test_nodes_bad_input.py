@@ -66,14 +66,15 @@ def test_learner_rejects_bad_trials_and_keeps_running(procs, monitor, tmp_path):
     assert ff.trial == 1 and np.all(np.isfinite(np.frombuffer(ff.input)))
     assert [s.trial for s in monitor.messages("/lag/learning_status")] == [0]
     # issue 13 items 1-2: an "already processed" trial (INFO) followed by rejected ones (ERROR), and an
-    # output whose error metrics overflow, are logged; the learner stays up and learns on
+    # implausibly large output (its error metrics would overflow), are logged; the learner stays up and learns on
     huge = np.zeros(200)
     huge[3] = 1e200
     for msg in (lag_trial(0), lag_trial(1, n=199), lag_trial(1, output=huge)):
         pub.publish(msg)
     monitor.wait_for(lambda: log.read_text().count("rejected") >= 5, 20, "two more rejections logged")
     assert "trial 0 already processed" in log.read_text()
-    assert "error metrics overflow" in log.read_text()
+    assert "output sample 1e+200 at k=3 exceeds 1e+06 x max|r| = 1e+06: not a plausible measurement" \
+        in log.read_text()
     pub.publish(lag_trial(1))
     monitor.wait_for(lambda: len(monitor.messages("/lag/feedforward")) == 3, 20, "feedforward for trial 2")
     assert learner.poll() is None

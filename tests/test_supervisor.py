@@ -65,12 +65,12 @@ def test_learner_core_persists_and_resumes(tmp_path):
     truth = setup.truth(core.reference, seed=0)
     for k in range(3):
         res = truth.run_trial(core.feedforward)
-        out = core.process(k, "lag", core.reference, res.input, res.output)
+        out = core.process(k, "lag", 1e-3, core.reference, res.input, res.output)
         assert out.accepted and out.feedforward_trial == k + 1
     again = LearnerCore(load_problem("lag"), "ptype", state_file=str(state))
     assert again.resumed and again.next_trial == 3
     np.testing.assert_array_equal(again.feedforward, core.feedforward)
-    assert not again.process(2, "lag", core.reference, res.input, res.output).accepted  # duplicate
+    assert not again.process(2, "lag", 1e-3, core.reference, res.input, res.output).accepted  # duplicate
     with pytest.raises(ValueError, match="is for lag/ptype"):
         LearnerCore(load_problem("lag"), "none", state_file=str(state))
 
@@ -83,14 +83,14 @@ def test_learner_core_failed_update_keeps_last_good_feedforward(monkeypatch):
         raise LawError("solver failed")
 
     monkeypatch.setattr(core.law, "update", boom)
-    out = core.process(0, "lag", core.reference, np.zeros(200), np.zeros(200))
+    out = core.process(0, "lag", 1e-3, core.reference, np.zeros(200), np.zeros(200))
     assert out.accepted and out.state == STATE_HELD and "solver failed" in out.message
     np.testing.assert_array_equal(out.feedforward, good)
 
 
 def test_learner_core_max_input():
     core = LearnerCore(load_problem("lag"), "ptype", options={"gain": 100.0}, max_input=0.5)
-    out = core.process(0, "lag", core.reference, np.zeros(200), np.zeros(200))
+    out = core.process(0, "lag", 1e-3, core.reference, np.zeros(200), np.zeros(200))
     assert np.max(np.abs(out.feedforward)) == 0.5
 
 
@@ -103,7 +103,7 @@ def test_learner_core_reports_the_laws_own_message():
     messages = []
     for k in range(4):
         res = truth.run_trial(core.feedforward)
-        messages.append(core.process(k, "murd-x", core.reference, res.input, res.output).message)
+        messages.append(core.process(k, "murd-x", 1e-3, core.reference, res.input, res.output).message)
     switched = [m for m in messages if "Q switch" in m]
     assert switched and all(m == "" for m in messages if m not in switched), messages
     assert len(switched) == len(set(switched))  # each switch reported once

@@ -106,17 +106,68 @@ class Supervisor:
             state["best_input"] = self.best_input.copy()
         return {prefix + k: v for k, v in state.items()}
 
-    def set_state(self, state: dict, prefix: str = "supervisor_") -> None:
+    def set_state(self, state: dict, prefix: str = "supervisor_", n: int | None = None) -> None:
+        """Load a state written by ``get_state``; ``n``: the trial length best_input must have.
+
+        Raises ValueError naming the field when a value is missing, of the wrong kind or out of
+        range (the supervisor is then reset, never half loaded).
+        """
         s = {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
         self.reset()
         if not s:
             return
-        self.best_error = float(s["best_error"])
-        self.best_trial = int(s["best_trial"])
-        self.previous_error = float(s["previous_error"])
-        self.growth_streak = int(s["growth_streak"])
-        self.flat_streak = int(s["flat_streak"])
-        self.diverged = bool(s["diverged"])
-        self.held = bool(s["held"])
+        try:
+            self._load(s, n)
+        except ValueError:
+            self.reset()
+            raise
+
+    def _load(self, s: dict, n: int | None) -> None:
+        missing = sorted({"best_error", "best_trial", "previous_error", "growth_streak", "flat_streak",
+                          "diverged", "held"} - set(s))
+        if missing:
+            raise ValueError(f"supervisor state lacks {', '.join(missing)}")
+        self.best_trial = _count(s, "best_trial", lowest=-1)
+        self.best_error = _number(s, "best_error", allow_inf=self.best_trial == -1)
+        previous = _number(s, "previous_error", allow_nan=True)
+        self.previous_error = previous
+        self.growth_streak = _count(s, "growth_streak")
+        self.flat_streak = _count(s, "flat_streak")
+        self.diverged = _flag(s, "diverged")
+        self.held = _flag(s, "held")
         if "best_input" in s:
-            self.best_input = np.asarray(s["best_input"], dtype=np.float64).copy()
+            best = np.asarray(s["best_input"])
+            if best.dtype.kind not in "fi" or best.ndim != 1 or (n is not None and best.size != n):
+                raise ValueError(f"best_input must be {n if n is not None else 'N'} numbers, got {best.dtype} "
+                                 f"shape {best.shape}")
+            if not np.all(np.isfinite(best)):
+                raise ValueError("best_input has non-finite samples")
+            self.best_input = best.astype(np.float64)
+        if (self.best_input is None) != (self.best_trial == -1) or (self.diverged and self.best_input is None):
+            raise ValueError("best_trial, best_input and diverged disagree (a best trial needs its input)")
+
+
+def _number(s: dict, key: str, allow_inf: bool = False, allow_nan: bool = False) -> float:
+    """A float field >= 0 (inf / NaN only where allowed), else ValueError naming it."""
+    value = s[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{key} must be a number, got {type(value).__name__}")
+    value = float(value)
+    if math.isnan(value) and allow_nan:
+        return value
+    if not (value >= 0 and (math.isfinite(value) or (allow_inf and value == math.inf))):
+        raise ValueError(f"{key} must be finite and >= 0, got {value!r}")
+    return value
+
+
+def _count(s: dict, key: str, lowest: int = 0) -> int:
+    value = s[key]
+    if isinstance(value, bool) or not isinstance(value, int) or not lowest <= value < 2**31:
+        raise ValueError(f"{key} must be an integer in [{lowest}, 2^31), got {value!r}")
+    return value
+
+
+def _flag(s: dict, key: str) -> bool:
+    if not isinstance(s[key], bool):
+        raise ValueError(f"{key} must be a bool, got {s[key]!r}")
+    return s[key]

@@ -1,13 +1,20 @@
-"""Learner node: Trial -> (validate, supervise, law update, persist) -> Feedforward + LearningStatus.
+"""Learner node: Trial -> (validate, order, supervise, law update, persist) -> Feedforward + LearningStatus.
 
-Parameters: model (built-in plant whose control model builds the law; default lag) or model_file
-(a plant description file, docs/your_machine.md), law (default: the plant's default law),
-law_options (JSON object string), reference_file (default: the plant's or file's reference),
-max_input (|u| bound of the published feedforward, on top of a file's input_limits; inf = none),
-divergence_guard (bool), guard_patience,
-guard_growth, converge_tolerance, state_file ('' = no persistence). Services: ~/reset
-(std_srvs/Trigger), ~/hold (std_srvs/SetBool). A rejected trial is logged with its reason and
-nothing is published from it; a failed update republishes the last good feedforward.
+Parameters (``PARAMETERS``; all read-only, unknown names refused): model (built-in plant whose
+control model builds the law; default lag) or model_file (a plant description file,
+docs/your_machine.md), law (default: the plant's default law), law_options (JSON object string),
+reference_file (default: the plant's or file's reference), max_input (|u| bound of the published
+feedforward on top of the plant's input limits; inf = those limits alone), divergence_guard,
+guard_patience, guard_growth, converge_tolerance, state_file ('' = no persistence),
+max_trial_jump (how far ahead of the expected index a trial may be; the trial index rule is in
+ilc_nodes.learning). Services: ~/reset (std_srvs/Trigger), ~/hold (std_srvs/SetBool).
+
+A Trial is first judged by its index, plant name, sample time and array lengths, before any array
+is copied; a rejected trial is logged at ERROR with its reason (a copy of a processed trial at
+INFO) and nothing is published from it; a failed update republishes the last good feedforward.
+Each processed trial is one INFO line ("trial 7: NRMSE 1.23e-03, update 4.1 ms, learning"),
+plus a WARNING when the supervisor, the law or the trial order has something to say. A state
+file that cannot be written during the run is logged at ERROR and learning goes on.
 """
 
 from __future__ import annotations
@@ -18,13 +25,48 @@ import sys
 import threading
 
 import rclpy
+from ilc_topics.parameters import Param, ParameterError, declare, init_or_exit
 from ilc_topics.qos import FEEDFORWARD_QOS, STATUS_QOS, TRIAL_QOS
 from ilc_topics.validation import from_field, to_array
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from ilc_core.supervisor import STATE_NAMES, Supervisor
-from ilc_nodes.learning import LearnerCore, load_problem
+from ilc_nodes.learning import DEFAULT_MAX_TRIAL_JUMP, TRIAL_LIMIT, LearnerCore, load_problem
+
+PARAMETERS = [
+    Param("model", "", "built-in plant whose control model builds the law ('' = lag, or model_file)"),
+    Param("model_file", "", "plant description file (docs/your_machine.md); excludes model"),
+    Param("law", "", "learning law ('' = the plant's default law)"),
+    Param("law_options", "{}", "law options as a JSON object string, e.g. {\"gain\": 0.5}"),
+    Param("reference_file", "", "reference samples file, .csv or .npy ('' = the plant's reference)"),
+    Param("max_input", math.inf, "bound on |u| of the published feedforward, on top of the plant's input limits "
+          "(inf = those limits alone)", unit="input units", above=0.0),
+    Param("divergence_guard", True, "roll back to the best feedforward and hold when the NRMSE keeps growing"),
+    Param("guard_patience", 3, "trials of consecutive NRMSE growth before the guard acts", minimum=1,
+          maximum=1_000_000),
+    Param("guard_growth", 1.0, "relative margin above the best NRMSE before the guard acts (1.0 = twice the best)",
+          minimum=0.0),
+    Param("converge_tolerance", 1e-3, "relative NRMSE change below which (3 trials in a row) the state is converged",
+          minimum=0.0),
+    Param("state_file", "", "state file (.npz) written after every update ('' = no persistence)"),
+    Param("max_trial_jump", DEFAULT_MAX_TRIAL_JUMP, "how many trials ahead of the expected one a trial index may "
+          "be; a larger jump is followed only when the next trial confirms it", unit="trials", minimum=0,
+          maximum=TRIAL_LIMIT - 1),
+]
+
+
+def law_options(text: str) -> dict:
+    """The law_options parameter: a JSON object string -> dict (ParameterError otherwise)."""
+    try:
+        options = json.loads(text or "{}")
+    except json.JSONDecodeError as exc:
+        raise ParameterError(f"parameter law_options: not JSON ({exc}); expected an object such as "
+                             "'{\"gain\": 0.5}'") from None
+    if not isinstance(options, dict):
+        raise ParameterError(f"parameter law_options: expected a JSON object such as '{{\"gain\": 0.5}}', got "
+                             f"{type(options).__name__}")
+    return options
 
 
 class LearnerNode(Node):
@@ -35,26 +77,13 @@ class LearnerNode(Node):
         from ilc_msgs.msg import Feedforward, LearningStatus, Trial
 
         self._Feedforward, self._Status = Feedforward, LearningStatus
-        p = self.declare_parameter
-        model = p("model", "").value
-        model_file = p("model_file", "").value
-        law = p("law", "").value
-        options_text = p("law_options", "{}").value
-        try:
-            options = json.loads(options_text or "{}")
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"law_options is not a JSON object: {exc}") from exc
-        if not isinstance(options, dict):
-            raise ValueError("law_options must be a JSON object, e.g. '{\"gain\": 0.5}'")
-        supervisor = Supervisor(patience=int(p("guard_patience", 3).value),
-                                growth_tolerance=float(p("guard_growth", 1.0).value),
-                                converge_tolerance=float(p("converge_tolerance", 1e-3).value),
-                                enabled=bool(p("divergence_guard", True).value))
-        self.core = LearnerCore(load_problem(model, model_file), law, options,
-                                reference_file=p("reference_file", "").value,
-                                max_input=float(p("max_input", math.inf).value), supervisor=supervisor,
-                                state_file=p("state_file", "").value)
-        self.sample_time = float(self.core.setup.sample_time)
+        v = declare(self, PARAMETERS)
+        supervisor = Supervisor(patience=v["guard_patience"], growth_tolerance=v["guard_growth"],
+                                converge_tolerance=v["converge_tolerance"], enabled=v["divergence_guard"])
+        self.core = LearnerCore(load_problem(v["model"], v["model_file"]), v["law"], law_options(v["law_options"]),
+                                reference_file=v["reference_file"], max_input=v["max_input"],
+                                supervisor=supervisor, state_file=v["state_file"],
+                                max_trial_jump=v["max_trial_jump"])
         self._lock = threading.Lock()
         self.ff_pub = self.create_publisher(Feedforward, "feedforward", FEEDFORWARD_QOS)
         self.status_pub = self.create_publisher(LearningStatus, "learning_status", STATUS_QOS)
@@ -63,7 +92,9 @@ class LearnerNode(Node):
         self.create_service(SetBool, "~/hold", self._on_hold)
         c = self.core
         how = f"resumed from {c.state_file} at trial {c.next_trial}" if c.resumed else "fresh start"
-        self.get_logger().info(f"learner: model {c.model}, law {c.law_name}, N={c.reference.size}, {how}")
+        lo, hi = c.input_bounds
+        self.get_logger().info(f"learner: model {c.model}, law {c.law_name}, N={c.reference.size}, "
+                               f"input bounds [{lo:g}, {hi:g}], {how}")
         self._publish_feedforward()
 
     def _publish_feedforward(self) -> None:
@@ -72,23 +103,50 @@ class LearnerNode(Node):
         msg.plant = self.core.model
         msg.trial = self.core.next_trial
         msg.law = self.core.law_name
-        msg.sample_time = self.sample_time
+        msg.sample_time = self.core.sample_time
         msg.input = to_array(self.core.feedforward)
         self.ff_pub.publish(msg)
 
     # --- callbacks: wiring only ---------------------------------------------------------------
     def _on_trial(self, msg) -> None:
         with self._lock:
-            out = self.core.process(int(msg.trial), msg.plant, from_field(msg.reference),
-                                    from_field(msg.input), from_field(msg.output))
+            out = self._process(msg)
             if not out.accepted:
-                # one call site per severity: rclpy refuses a call site whose severity changes between calls
-                if out.duplicate:
-                    self.get_logger().info(out.reason)
-                else:
-                    self.get_logger().error(out.reason)
+                self._log_rejected(out)
                 return
+            if out.save_error:
+                self.get_logger().error(f"trial {out.trial}: {out.save_error}; learning goes on")
             self._publish_feedforward()
+        self._publish_status(out)
+        self.get_logger().info(f"trial {out.trial}: NRMSE {out.metrics['nrmse']:.2e}, update "
+                               f"{1e3 * out.update_seconds:.1f} ms, {STATE_NAMES[out.state]}")
+        if out.message:
+            self.get_logger().warning(f"trial {out.trial}: {STATE_NAMES[out.state]}: {out.message}"
+                                      + self._publishers_note(out))
+
+    def _process(self, msg):
+        """The core's outcome for a Trial message; its sizes are checked before its arrays are copied."""
+        trial, sample_time = int(msg.trial), float(msg.sample_time)
+        lengths = {"reference": len(msg.reference), "input": len(msg.input), "output": len(msg.output)}
+        refused = self.core.screen(trial, msg.plant, sample_time, lengths)
+        if refused is not None:
+            return refused
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        return self.core.process(trial, msg.plant, sample_time, from_field(msg.reference), from_field(msg.input),
+                                 from_field(msg.output), stamp_ns=stamp_ns)
+
+    def _log_rejected(self, out) -> None:
+        # one call site per severity: rclpy refuses a call site whose severity changes between calls
+        if out.duplicate:
+            self.get_logger().info(out.reason)
+        else:
+            self.get_logger().error(out.reason)
+
+    def _publishers_note(self, out) -> str:
+        count = self.count_publishers(self.resolve_topic_name("trial")) if out.renumbered else 0
+        return f" ({count} publishers on trial: a second plant in this namespace?)" if count > 1 else ""
+
+    def _publish_status(self, out) -> None:
         status = self._Status()
         status.header.stamp = self.get_clock().now().to_msg()
         status.plant = self.core.model
@@ -101,30 +159,32 @@ class LearnerNode(Node):
         status.state = out.state
         status.message = out.message
         self.status_pub.publish(status)
-        if out.message:
-            self.get_logger().warning(f"trial {out.trial}: {STATE_NAMES[out.state]}: {out.message}")
 
     def _on_reset(self, request, response):
         with self._lock:
             self.core.reset()
-            self.core.save()
+            save_error = self.core.save()
             self._publish_feedforward()
         response.success = True
         response.message = f"law {self.core.law_name} reset; initial input published for trial {self.core.next_trial}"
         self.get_logger().info(response.message)
+        if save_error:
+            self.get_logger().error(f"reset: {save_error}")
         return response
 
     def _on_hold(self, request, response):
         with self._lock:
-            self.core.hold(bool(request.data))
+            save_error = self.core.hold(bool(request.data))
         response.success = True
         response.message = "learning held" if request.data else "learning resumed"
         self.get_logger().info(response.message)
+        if save_error:
+            self.get_logger().error(f"hold: {save_error}")
         return response
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    init_or_exit("learner", args)
     node = None
     code = 0
     try:
@@ -132,7 +192,7 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (KeyError, ValueError, OSError) as exc:
+    except (KeyError, ValueError, OSError) as exc:  # ParameterError, StateFileError, LawError are ValueErrors
         print(f"learner: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
         code = 1
     finally:

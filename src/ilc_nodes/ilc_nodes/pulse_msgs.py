@@ -18,9 +18,12 @@ FLOAT_RESPONSE_FIELDS = ("sample_time", "gamma_upper", "gamma_lower", "grid_wors
 
 def to_pulse_request(msg):
     """A PulseRequest from a DesignPulse.Request (flat row-major vertices reshaped by vertex_count)."""
-    from ilc_core.pulse.request import PulseRequest, PulseRequestError
+    from ilc_core.pulse.request import MAX_VERTICES, PulseRequest, PulseRequestError, check_sizes
 
+    check_sizes(msg)  # string and array bounds before anything is copied
     vcount = int(msg.vertex_count)
+    if vcount > MAX_VERTICES:
+        raise PulseRequestError(f"vertex_count is {vcount}; at most {MAX_VERTICES} vertices are accepted")
     vnum, vden = list(msg.vertex_numerators), list(msg.vertex_denominators)
     if vcount:
         # with an explicit model the row width is known; with a preset the designer checks it

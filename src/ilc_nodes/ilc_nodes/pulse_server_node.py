@@ -1,25 +1,50 @@
 """Pulse server: the design_pulse service (ilc_msgs/srv/DesignPulse) over ilc_core.pulse.request.
 
-Requests run in a reentrant callback group on a multi-threaded executor, so a long SDP solve
-does not block other requests (a cached or invalid one is answered at once). Invalid requests
-get success=false and the specific reason; the node never dies on bad input. The design modules
-(without cvxpy) and the default preset are loaded at start-up, so answers that need no SDP (a
-Theorem 1 request on a polytope that is not quadratically stable, a cache hit) come at once
-from the first request on.
-Parameters: threads (executor threads, default 4), cache (use the on-disk design cache).
+Each request is answered on one of ``workers + threads`` executor threads (a reentrant callback group on a
+multi-threaded executor). What needs no design is answered at once on any of them: invalid requests (field
+bounds first, then validation), cache hits and requests the size model refuses (ilc_core.pulse.budget).
+At most ``workers`` designs run at a time, each in its own worker process that is terminated past
+``time_budget`` or its memory limit (``memory_fraction`` of the available memory); a design request
+beyond them is answered at once with success=false, "busy: N designs running, retry later". The service
+queue holds ``queue_depth`` requests, so a burst is answered, never dropped. Long designs log their
+progress (started, each stage, done in X s) in the server log; there is no action interface.
+
+Parameters (``PARAMETERS``; read-only, unknown names refused, a bad value ends start-up with one line):
+threads, workers, time_budget [s], memory_fraction, queue_depth, cache, cache_max_mb [MB].
 """
 
 from __future__ import annotations
 
+import itertools
 import sys
+import threading
 import time
 
 import rclpy
+from ilc_topics.parameters import Param, declare, init_or_exit
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ilc_nodes.pulse_msgs import fill_response, to_pulse_request
+
+PARAMETERS = [
+    Param("threads", 2, "executor threads for requests that need no design (invalid, cached, refused), on top "
+          "of the design workers", minimum=1, maximum=64),
+    Param("workers", 2, "designs running at the same time, each in its own process; more are answered busy",
+          minimum=1, maximum=64),
+    Param("time_budget", 120.0, "wall time one design may take: predicted longer is refused, running longer is "
+          "abandoned", unit="s", above=0.0),
+    Param("memory_fraction", 0.25, "share of the available memory one design may use (predicted and enforced)",
+          above=0.0, maximum=1.0),
+    Param("queue_depth", 100, "requests the service queue holds (a burst beyond the executor threads waits "
+          "there)", minimum=1, maximum=10_000),
+    Param("cache", True, "answer repeated requests from the on-disk design cache"),
+    Param("cache_max_mb", 256.0, "size cap of the design cache, oldest entries pruned first", unit="MB",
+          minimum=0.0),
+]
+LOG_CHARS = 400  # a log line quotes at most this much of a response message
 
 
 class PulseServerNode(Node):
@@ -27,59 +52,105 @@ class PulseServerNode(Node):
         super().__init__("pulse_server")
         from ilc_msgs.srv import DesignPulse
 
-        self.threads = int(self.declare_parameter("threads", 4).value)
-        self.use_cache = bool(self.declare_parameter("cache", True).value)
+        self.params = declare(self, PARAMETERS)
+        self.threads = self.params["threads"] + self.params["workers"]
+        self._slots = threading.BoundedSemaphore(self.params["workers"])
+        self._running = 0
+        self._lock = threading.Lock()
+        self._ids = itertools.count(1)
         _load_designer()
-        self.create_service(DesignPulse, "design_pulse", self._on_request, callback_group=ReentrantCallbackGroup())
-        cache = "on" if self.use_cache else "off"
-        self.get_logger().info(f"design_pulse ready ({self.threads} threads, cache {cache})")
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.params["queue_depth"],
+                         reliability=ReliabilityPolicy.RELIABLE)
+        self.create_service(DesignPulse, "design_pulse", self._on_request, qos_profile=qos,
+                            callback_group=ReentrantCallbackGroup())
+        p = self.params
+        self.get_logger().info(f"design_pulse ready ({p['workers']} design workers, {p['threads']} more threads, "
+                               f"time budget {p['time_budget']:g} s, memory {p['memory_fraction']:.0%} of available, "
+                               f"queue {p['queue_depth']}, cache {'on' if p['cache'] else 'off'})")
 
     def _on_request(self, request, response):
-        from ilc_core.pulse.request import PulseRequestError, design_pulse, failure
+        from ilc_core.pulse.request import PulseRequestError, failure
 
         t0 = time.perf_counter()
+        ident = next(self._ids)
         try:
-            pulse_request = to_pulse_request(request)
-            pulse_request.validate()  # the specific reason at once, before any solver is loaded
-            result = design_pulse(pulse_request, cache=self.use_cache)
+            result = self._answer(ident, to_pulse_request(request))
         except PulseRequestError as exc:
             result = failure(f"invalid request: {exc}", seconds=time.perf_counter() - t0)
         except Exception as exc:  # design_pulse should not raise; never let a request kill the node
             result = failure(f"internal error: {type(exc).__name__}: {exc}", seconds=time.perf_counter() - t0)
         fill_response(result, response)
+        text = _short(response.message)
         if response.success:
-            self.get_logger().info(f"design_pulse {request.method}: {response.message} "
-                                   f"({response.solve_seconds:.3f} s)")
+            self.get_logger().info(f"design_pulse #{ident} {request.method}: {text} ({response.solve_seconds:.3f} s)")
         else:
-            self.get_logger().error(f"design_pulse {request.method!r} rejected: {response.message}")
+            self.get_logger().warning(f"design_pulse #{ident} refused: {text}")
         return response
+
+    def _answer(self, ident: int, pulse_request) -> dict:
+        """Answer without a worker slot when no design is needed; else design in a slot, or answer busy."""
+        from ilc_core.pulse import cache as pulse_cache
+        from ilc_core.pulse.request import design_pulse, failure
+
+        pulse_request.validate()  # the specific reason at once (PulseRequestError), before any slot is taken
+        p = self.params
+        if p["cache"] and pulse_cache.load(pulse_cache.request_key(pulse_request)) is not None:
+            return design_pulse(pulse_request, cache=True)
+        if not self._slots.acquire(blocking=False):
+            with self._lock:
+                running = self._running
+            return failure(f"busy: {running} designs running, retry later")
+        with self._lock:
+            self._running += 1
+        log = self.get_logger()
+        try:
+            t0 = time.perf_counter()
+            result = design_pulse(pulse_request, cache=p["cache"], time_budget=p["time_budget"],
+                                  memory_fraction=p["memory_fraction"], cache_max_bytes=p["cache_max_mb"] * 1e6,
+                                  progress=lambda text: log.info(f"design_pulse #{ident}: {_short(text)}"))
+            if not result.get("cached"):
+                log.info(f"design_pulse #{ident}: done in {time.perf_counter() - t0:.2f} s")
+            return result
+        finally:
+            with self._lock:
+                self._running -= 1
+            self._slots.release()
+
+
+def _short(text: str) -> str:
+    return text if len(text) <= LOG_CHARS else f"{text[:LOG_CHARS]}... ({len(text)} characters)"
 
 
 def _load_designer() -> None:
-    """Import the designer and read the default preset once (the SDP solvers stay lazy)."""
-    from ilc_core.pulse import design  # noqa: F401
+    """Import the designer, read the default preset and start the design worker server once."""
+    from ilc_core.pulse import budget, design  # noqa: F401
     from ilc_core.pulse.presets import DEFAULT_PRESET
     from ilc_core.pulse.request import PulseRequest
 
     PulseRequest(method="nominal", plant_preset=DEFAULT_PRESET).validate()
+    budget.warm_up()
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    init_or_exit("pulse_server", args)
     node = None
+    code = 0
     try:
         node = PulseServerNode()
-        executor = MultiThreadedExecutor(num_threads=max(2, node.threads))
+        executor = MultiThreadedExecutor(num_threads=node.threads)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ValueError as exc:  # ParameterError: one line naming the parameter
+        print(f"pulse_server: {exc}", file=sys.stderr)
+        code = 1
     finally:
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-    sys.exit(0)
+    sys.exit(code)
 
 
 if __name__ == "__main__":

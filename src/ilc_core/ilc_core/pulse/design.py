@@ -19,9 +19,12 @@ imported only when an SDP is set up, so the infeasibility answer of Theorem 1 co
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from ilc_core.pulse.budget import GRID_CHUNK
 from ilc_core.pulse.grid import polytope_grid
 from ilc_core.pulse.h2 import sample_costs, spectral_radius, waveform_costs
 from ilc_core.pulse.model import DesignModel, build_model
@@ -97,26 +100,42 @@ def check_quadratic_stability(model: DesignModel) -> dict:
     return facts
 
 
-def run_design(req, realisation=None) -> dict:
+def run_design(req, realisation=None, progress=None) -> dict:
     """Design and certify the pulse of a ResolvedRequest; Response fields plus a ``details`` dict.
 
     ``realisation``: the state-space realisation of the vertex TFs (model.build_model; None = observer
-    canonical, what the service uses). BLAS runs single-threaded: the matrices are small, and on shared
-    cores two OpenBLAS threads are much slower (measured: the 120 x 120 SVD of the ERA 0.66 s vs 0.01 s)."""
+    canonical, what the service uses). ``progress(text)``, if given, is told each stage as it ends. BLAS runs
+    single-threaded: the matrices are small, and on shared cores two OpenBLAS threads are much slower
+    (measured: the 120 x 120 SVD of the ERA 0.66 s vs 0.01 s)."""
     with threadpool_limits(1, user_api="blas"):
-        return _run_design(req, realisation)
+        return _run_design(req, realisation, _Stages(progress))
 
 
-def _run_design(req, realisation) -> dict:
+class _Stages:
+    """Reports "<stage> (<seconds since the previous stage> s)" to a progress callable (or nothing)."""
+
+    def __init__(self, progress):
+        self.progress, self.t = progress, time.perf_counter()
+
+    def __call__(self, text: str) -> None:
+        if self.progress is not None:
+            now = time.perf_counter()
+            self.progress(f"{text} ({now - self.t:.2f} s)")
+            self.t = now
+
+
+def _run_design(req, realisation, stage) -> dict:
     reference = reference_for(req)
+    stage(f"reference realised (ERA order {req.reference_order}, fit error {reference.fit_error:.3g})")
     model = build_model(req.numerator, req.denominator, req.vertex_numerators, req.vertex_denominators, reference,
                         realisation)
     stability = check_quadratic_stability(model) if req.method == "robust-common" else None
     grid = polytope_grid(req.vertex_numerators, req.vertex_denominators, req.grid_points)
     m1 = req.denominator.size
     A_g, B_g = model.plants(grid.coefficients[:, :m1], grid.coefficients[:, m1:])
+    stage(f"model and {grid.size}-point grid built")
     if req.method == "fir":
-        return _fir(req, model, grid, A_g, B_g, reference)
+        return _fir(req, model, grid, A_g, B_g, reference, stage)
     from ilc_core.pulse.analysis import CertificateError, certify_waveform
     from ilc_core.pulse.sdp import SolveError
 
@@ -124,6 +143,7 @@ def _run_design(req, realisation) -> dict:
         sol = synthesise(req.method, model)
     except SolveError as exc:
         raise DesignError(str(exc), exc.status) from None
+    stage(f"synthesis solved ({SYNTHESIS[req.method]}, {sol.solver}, {sol.status})")
     radius = spectral_radius(sol.A)
     if not np.all(np.isfinite(sol.A)) or radius >= 1.0:
         raise DesignError(f"{req.method}: the recovered filter is not Schur stable (pole modulus {radius:.6f}, "
@@ -141,9 +161,11 @@ def _run_design(req, realisation) -> dict:
                                 req.pulse_length)
     except CertificateError as exc:
         raise DesignError(f"{req.method}: the returned pulse could not be certified: {exc}", sol.status) from None
+    stage(f"returned samples certified ({cert.solver})")
     scale = model.ref_norm_sq  # physical cost = scale * design cost
     bound = cert.bound * scale
-    w_grid = waveform_costs(wave.samples / u, (model.A_R, model.B_R, model.C_R), A_g, B_g, model.C_S) * scale
+    w_grid = grid_costs(wave.samples / u, (model.A_R, model.B_R, model.C_R), A_g, B_g, model.C_S) * scale
+    stage("grid costs evaluated")
     w_nom = float(waveform_costs(wave.samples / u, (model.A_R, model.B_R, model.C_R), model.A_S0[None],
                                  model.B_S0[None], model.C_S)[0] * scale)
     covered = np.array([w_nom]) if nominal else w_grid
@@ -182,7 +204,14 @@ def _certificate(req, model, reference, sol, cert, stability) -> dict:
     return out
 
 
-def _fir(req, model, grid, A_g, B_g, reference) -> dict:
+def grid_costs(u, ref, A_g, B_g, C_S) -> np.ndarray:
+    """h2.waveform_costs over the grid in chunks of budget.GRID_CHUNK models (its Kronecker systems take
+    (m n_R)^2 doubles per model: 4 GB for the whole grid at reference order 40)."""
+    return np.concatenate([waveform_costs(u, ref, A_g[i:i + GRID_CHUNK], B_g[i:i + GRID_CHUNK], C_S)
+                           for i in range(0, A_g.shape[0], GRID_CHUNK)])
+
+
+def _fir(req, model, grid, A_g, B_g, reference, stage) -> dict:
     """Exchange-method minimax FIR (fir.py) in design units, voltage bound |u| <= voltage_limit."""
     from ilc_core.pulse.fir import minimax_fir, quadratic_cost
 
@@ -200,7 +229,8 @@ def _fir(req, model, grid, A_g, B_g, reference) -> dict:
         seconds += dt
         if bound is not None:
             beta = np.clip(beta, -bound, bound)  # solver-accuracy overshoot only
-        costs = waveform_costs(beta, ref, A_g, B_g, model.C_S)
+        costs = grid_costs(beta, ref, A_g, B_g, model.C_S)
+        stage(f"FIR minimax on {len(active)} models solved ({status}), grid worst case evaluated")
         worst = int(np.argmax(costs))
         if costs[worst] <= value * (1 + FIR_RTOL) or worst in active:
             break

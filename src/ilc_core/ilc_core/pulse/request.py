@@ -63,7 +63,13 @@ import numpy as np
 from ilc_core.pulse.presets import get_preset
 
 METHODS = ("nominal", "robust-common", "robust-pdlf", "fir")
+# Field bounds checked before anything else (no root finding, no array conversion beyond them); the size
+# model of budget.py then decides whether a request within them fits the machine and the time budget.
+MAX_TEXT = 64                 # [characters] method, plant_preset
+MAX_MODEL_ORDER = 20          # channel order m = len(denominator) - 1 (the grid costs grow as m^4)
+MAX_VERTICES = 16             # uncertainty vertices V
 MAX_REFERENCE_ORDER = 40
+MAX_REFERENCE_SAMPLES = 100_000
 MAX_PULSE_LENGTH = 100_000
 RESPONSE_FIELDS = ("success", "message", "waveform", "sample_time", "gamma_upper", "gamma_lower", "grid_worst_case",
                    "nominal_bound", "nominal_cost", "vertex_costs", "no_pulse_cost", "nominal_cost_samples",
@@ -118,6 +124,42 @@ class ResolvedRequest:
     pulse_length: int
     voltage_limit: float             # 0 = none
     grid_points: int
+
+
+def shown(text: str, limit: int = 40) -> str:
+    """``text`` quoted for a message, cut to ``limit`` characters with its length when longer."""
+    text = str(text)
+    return repr(text) if len(text) <= limit else f"{text[:limit]!r}... ({len(text)} characters)"
+
+
+def check_sizes(req) -> None:
+    """The field bounds (MAX_*) on any object with the request's fields, before any conversion or work."""
+    for name in ("method", "plant_preset"):
+        value = getattr(req, name)
+        if not isinstance(value, str):
+            raise PulseRequestError(f"{name} must be a string, got {type(value).__name__}")
+        if len(value) > MAX_TEXT:
+            raise PulseRequestError(f"{name} has {len(value)} characters; at most {MAX_TEXT} are accepted")
+    for name in ("numerator", "denominator"):
+        if len(getattr(req, name)) > MAX_MODEL_ORDER + 1:
+            raise PulseRequestError(f"{name} has {len(getattr(req, name))} coefficients; channel order is at most "
+                                    f"{MAX_MODEL_ORDER} ({MAX_MODEL_ORDER + 1} coefficients)")
+    for name in ("vertex_numerators", "vertex_denominators"):
+        if _flat_size(getattr(req, name)) > MAX_VERTICES * (MAX_MODEL_ORDER + 1):
+            raise PulseRequestError(f"{name} has {_flat_size(getattr(req, name))} values; at most {MAX_VERTICES} "
+                                    f"vertices of order <= {MAX_MODEL_ORDER} are accepted")
+    if len(req.reference) > MAX_REFERENCE_SAMPLES:
+        raise PulseRequestError(f"reference has {len(req.reference)} samples; at most {MAX_REFERENCE_SAMPLES} "
+                                "are accepted")
+
+
+def _flat_size(values) -> int:
+    """Number of values of a flat or 2-D list (rows counted without converting them)."""
+    if isinstance(values, np.ndarray):
+        return int(values.size)
+    if len(values) and isinstance(values[0], list | tuple | np.ndarray):
+        return sum(len(v) for v in values)
+    return len(values)
 
 
 def _finite(name, values, ndim=1) -> np.ndarray:
@@ -187,8 +229,9 @@ def _check_contains(points: np.ndarray, target: np.ndarray) -> None:
 
 def resolve(req: PulseRequest) -> ResolvedRequest:
     """Validate ``req`` and fill in presets and defaults; raise PulseRequestError with the reason."""
+    check_sizes(req)
     if req.method not in METHODS:
-        raise PulseRequestError(f"unknown method {req.method!r}; choose one of {', '.join(METHODS)}")
+        raise PulseRequestError(f"unknown method {shown(req.method)}; choose one of {', '.join(METHODS)}")
     explicit = len(req.numerator) > 0 or len(req.denominator) > 0
     if req.plant_preset:
         if explicit:
@@ -250,13 +293,19 @@ def failure(message: str, sample_time: float = 0.0, seconds: float = 0.0, status
     return out
 
 
-def design_pulse(request: PulseRequest, cache: bool = True) -> dict:
+def design_pulse(request: PulseRequest, cache: bool = True, time_budget: float | None = None,
+                 memory_fraction: float | None = None, progress=None, cache_max_bytes: float | None = None) -> dict:
     """Design the pulse of ``request``; a dict of the DesignPulse Response fields (see module doc).
 
     Bad input, unstable models, infeasible or numerically failed SDPs (Theorem 1 on a polytope that is
     not quadratically stable) and pulses that cannot be certified all give success=False with the reason;
-    this function does not raise for them.
+    this function does not raise for them. Before any numerics the size model (budget.py) refuses a request
+    predicted to need more than ``memory_fraction`` (default 25 %) of the available memory or, if given,
+    more than ``time_budget`` [s]. With a ``time_budget`` the design runs in a worker process that is
+    terminated past it (or past the memory limit). ``progress(text)`` receives the design's stages.
+    ``cache_max_bytes``: the cache is pruned to it (oldest first) after a store (default cache.MAX_BYTES).
     """
+    from ilc_core.pulse import budget
     from ilc_core.pulse import cache as pulse_cache
 
     t0 = time.perf_counter()
@@ -269,14 +318,32 @@ def design_pulse(request: PulseRequest, cache: bool = True) -> dict:
         hit = pulse_cache.load(key)
         if hit is not None and all(k in hit for k in RESPONSE_FIELDS):
             return {**{k: hit[k] for k in RESPONSE_FIELDS}, "cached": True}
+    fraction = budget.DEFAULT_MEMORY_FRACTION if memory_fraction is None else memory_fraction
+    try:
+        est = budget.check(resolved, time_budget, fraction)
+        if progress is not None:
+            progress(f"started: {request.method}, predicted {est.describe()}")
+        if time_budget is None:
+            response = design_response(resolved, progress)
+        else:
+            response = budget.run_bounded(design_response, (resolved,), time_budget, budget.memory_limit(fraction),
+                                          progress)
+    except budget.BudgetError as exc:
+        return failure(str(exc), resolved.sample_time, time.perf_counter() - t0)
+    response["solve_seconds"] = time.perf_counter() - t0
+    if key is not None and response["success"]:
+        pulse_cache.store(key, response, cache_max_bytes)
+    return response
+
+
+def design_response(resolved: ResolvedRequest, progress=None) -> dict:
+    """run_design of a resolved request as Response fields (a failure dict for a DesignError); the function a
+    worker process runs (budget.run_bounded)."""
     from ilc_core.pulse.design import DesignError, run_design  # numerics: imported only when designing
 
+    t0 = time.perf_counter()
     try:
-        result = run_design(resolved)
+        result = run_design(resolved, progress=progress)
     except DesignError as exc:
         return failure(str(exc), resolved.sample_time, time.perf_counter() - t0, exc.status, exc.certificate)
-    response = {k: result[k] for k in RESPONSE_FIELDS}
-    response["solve_seconds"] = time.perf_counter() - t0
-    if key is not None:
-        pulse_cache.store(key, response)
-    return response
+    return {k: result[k] for k in RESPONSE_FIELDS}

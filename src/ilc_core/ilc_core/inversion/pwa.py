@@ -103,11 +103,23 @@ def lti_scan(A, g, x0=None, kernel=None) -> np.ndarray:
 
 
 class _SwitchedScanner:
-    """x_{k+1} = A_{q_k} x_k + g_k for a known location sequence q_k (one lti_scan per run)."""
+    """x_{k+1} = A_{q_k} x_k + g_k for a known location sequence q_k (one lti_scan per run).
 
-    def __init__(self, A_by_location: np.ndarray):
+    Locations whose matrices are equal (exactly, or within ``tol`` relative as judged by
+    :func:`_same`) share one matrix, so a switch between them does not split the run.
+    """
+
+    def __init__(self, A_by_location: np.ndarray, tol: float | None = None):
         self.A = np.asarray(A_by_location, dtype=np.float64)
         self._kernels: dict[int, tuple] = {}
+        self.representative = np.arange(self.A.shape[0])  # location -> the location whose matrix it uses
+        for q in range(1, self.A.shape[0]):
+            for p in range(q):
+                pair = self.A[[p, q]]
+                if self.representative[p] == p and (np.array_equal(pair[0], pair[1]) if tol is None
+                                                     else _same(pair, tol)):
+                    self.representative[q] = p
+                    break
 
     def kernel(self, q: int):
         if q not in self._kernels:
@@ -119,10 +131,11 @@ class _SwitchedScanner:
         g = np.asarray(g, dtype=np.float64)
         out = np.empty((K + 1,) + g.shape[1:])
         out[0] = 0.0 if x0 is None else x0
-        starts = np.flatnonzero(np.r_[True, q_seq[1:] != q_seq[:-1]])
+        rep = self.representative[q_seq]
+        starts = np.flatnonzero(np.r_[True, rep[1:] != rep[:-1]])
         ends = np.r_[starts[1:], K]
         for a, b in zip(starts, ends):
-            q = int(q_seq[a])
+            q = int(rep[a])
             kern = self.kernel(q) if b - a >= _BLOCK else None
             out[a : b + 1] = lti_scan(self.A[q], g[a:b], out[a], kern)
         return out
@@ -460,8 +473,8 @@ class PWAStableInverse(LiftedMap):
         self.Au_inv = np.linalg.inv(self.Au)
         # stable blocks and forcing equal in every location: the forward pass needs no locations
         self.location_independent = all(_same(arr, tol) for arr in (self.As, self.Bs, self.Fs))
-        self._fwd = _SwitchedScanner(self.As)
-        self._bwd = _SwitchedScanner(self.Au_inv)
+        self._fwd = _SwitchedScanner(self.As, tol)  # blocks equal to round-off: one run (A5.9 checked above)
+        self._bwd = _SwitchedScanner(self.Au_inv, tol)
         self._cache = (None, None)
 
     # --- assumption checks ----------------------------------------------------------------
@@ -513,19 +526,23 @@ class PWAStableInverse(LiftedMap):
         xu[: min(K, k_end + 1)] = rev[: min(K, k_end + 1)]
         return xu
 
-    def _thm53(self, y):
+    def _forward53(self, y):
+        """Stable modes xt_s (K, n_s) and locations q (K,) of Thm 5.3 (eq. 5.59-5.60): the forward pass."""
         K, s = self.size, self.n_s
         m = self.model
         if self.location_independent:
             xs = lti_scan(self.As[0], self.Bs[0] * y[:, None] + self.Fs[0], np.zeros(s), self._fwd.kernel(0))[:K]
-            q = m.locations_of(xs, self.Ps)                        # eq. 5.59
-        else:
-            xs, q = np.zeros((K, s)), np.empty(K, dtype=np.int64)
-            for k in range(K):
-                q[k] = m.location(xs[k], self.Ps)
-                if k + 1 < K:
-                    xs[k + 1] = self.As[q[k]] @ xs[k] + self.Bs[q[k]] * y[k] + self.Fs[q[k], k]   # eq. 5.60
-        k_end = K - 1 if self.terminal == "last" else K
+            return xs, m.locations_of(xs, self.Ps)                 # eq. 5.59
+        xs, q = np.zeros((K, s)), np.empty(K, dtype=np.int64)
+        for k in range(K):
+            q[k] = m.location(xs[k], self.Ps)
+            if k + 1 < K:
+                xs[k + 1] = self.As[q[k]] @ xs[k] + self.Bs[q[k]] * y[k] + self.Fs[q[k], k]   # eq. 5.60
+        return xs, q
+
+    def _thm53(self, y):
+        xs, q = self._forward53(y)
+        k_end = self.size - 1 if self.terminal == "last" else self.size
         return xs, self._backward(q, y, k_end), q
 
     def _thm54(self, y):
@@ -555,8 +572,10 @@ class PWAStableInverse(LiftedMap):
         return xs, xu[:K], q
 
     def _locations(self, y):
+        """Location sequence of y; Thm 5.3 needs only the forward pass for it (the backward pass is skipped)."""
         if self._cache[0] is None or not np.array_equal(self._cache[0], y):
-            self._cache = (y.copy(), self.trajectories(y)[2])
+            q = self._forward53(y)[1] if self.switching == "stable" else self.trajectories(y)[2]
+            self._cache = (y.copy(), q)
         return self._cache[1]
 
     def _value(self, y):

@@ -12,7 +12,10 @@ import casadi as ca
 import numpy as np
 
 from ilc_core.law import LawError, as_trial_vector
+from ilc_core.nonlinear.compiled import compiled
 from ilc_core.nonlinear.lifting import Lifting
+
+COMPILE_FROM = 500  # lifted length from which CasadiLiftedMap compiles its functions (below: SX is fast enough)
 
 
 def as_sx(f: ca.Function) -> ca.Function:
@@ -105,15 +108,23 @@ class CasadiLiftedMap(LiftedMap):
         Functions of maps with M <= expand_below are expanded to CasADi SX on their first
         evaluation: about 5x faster per trial, at a one-time cost (~0.5 s at M = 1000) and
         memory that grow with M. Larger maps stay MX (O(M) memory).
+    compile_from : int or None
+        Functions of maps with M >= compile_from are compiled to C on their first evaluation
+        (:func:`ilc_core.nonlinear.compiled.compiled`; measured on the cart-pendulum ILILC JVP:
+        0.6 ms instead of 6 ms at M = 1000, 0.08 s instead of 0.9 s at M = 1e5, the same
+        numbers), at a one-time cost of ~1 s (M = 1000) to ~6 s (M = 1e5) that the disk cache
+        saves on later runs. Without a compiler, or with None, the virtual machine is used.
 
     Notes
     -----
     ``jvp`` uses forward-mode and ``vjp`` reverse-mode AD (``casadi.jtimes``), each one
     pass through the O(M) graph; ``jacobian`` builds the dense matrix with
-    ``casadi.jacobian`` on first use.
+    ``casadi.jacobian`` on first use. ``backends[key]`` says how each function ran
+    ("compiled", "sx" or "mx"; absent before its first use).
     """
 
-    def __init__(self, lifting: Lifting, arg, out, name: str = "lifted map", expand_below: int = 4000):
+    def __init__(self, lifting: Lifting, arg, out, name: str = "lifted map", expand_below: int = 4000,
+                 compile_from: int | None = COMPILE_FROM):
         super().__init__(lifting)
         self.name = name
         if arg.shape != (lifting.size, 1) or out.shape != (lifting.size, 1):
@@ -122,17 +133,29 @@ class CasadiLiftedMap(LiftedMap):
         v = sym("v", lifting.size)
         self._arg_sym, self._out_sym = arg, out
         self._expand = lifting.size <= expand_below
+        self._compile = compile_from is not None and lifting.size >= compile_from
         self._functions = {"value": ca.Function("value", [arg], [out]),
                            "jvp": ca.Function("jvp", [arg, v], [ca.jtimes(out, arg, v)]),
                            "vjp": ca.Function("vjp", [arg, v], [ca.jtimes(out, arg, v, True)])}
+        self.backends: dict[str, str] = {}
         self._jac = None
 
     def _call(self, key: str, *args):
-        """Evaluate the function ``key``, expanding it to SX on first use for small maps."""
+        """Evaluate the function ``key``; on its first use compile it (large maps) or expand it to SX (small)."""
+        if key not in self.backends:
+            self._prepare(key)
+        return self._functions[key](*args)
+
+    def _prepare(self, key: str) -> None:
         f = self._functions[key]
-        if self._expand and not f.is_a("SXFunction"):
-            f = self._functions[key] = f.expand()
-        return f(*args)
+        fast = compiled(f) if self._compile else None
+        if fast is not None:
+            self._functions[key], self.backends[key] = fast, "compiled"
+        elif self._expand:
+            self._functions[key] = f = as_sx(f)
+            self.backends[key] = "sx" if f.is_a("SXFunction") else "mx"
+        else:
+            self.backends[key] = "mx"
 
     def _value(self, x):
         return np.asarray(self._call("value", x)).ravel()

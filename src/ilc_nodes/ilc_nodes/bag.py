@@ -12,6 +12,12 @@ Durability: ``BagWriter.flush()`` closes the open chunk and hands it to the OS, 
 chunk written before; ``read_messages`` reads it up to the last complete chunk, and
 ``reindex`` (the local ``ros2 bag reindex``) rewrites it with a summary and footer so that
 strict readers (rosbags, ros2 bag) accept it.
+
+Write errors (a full or failing disk): every write goes to the file whole or raises. On the
+first OSError the writer truncates the file to the end of the last chunk whose metadata.yaml
+was written too, closes it and raises ``BagWriteError`` with the count of messages lost; the
+bag then reads back (``read_bag``) exactly as metadata.yaml describes it, and ``close`` does
+nothing more.
 """
 
 from __future__ import annotations
@@ -123,6 +129,53 @@ def qos_yaml(reliability: str = "reliable", durability: str = "volatile", depth:
 
 
 # --- writer ---------------------------------------------------------------------------------
+class BagWriteError(OSError):
+    """The bag could not be written (e.g. the disk is full); ``lost``: messages not in the bag."""
+
+    def __init__(self, message: str, lost: int):
+        super().__init__(message)
+        self.lost = lost
+
+
+class _File:
+    """The bag's .mcap file, unbuffered: every ``write`` reaches the OS whole or raises OSError.
+
+    (``os.write`` may write fewer bytes than asked on a nearly full disk; a buffered file would
+    keep the rest and write it later, past a truncation.)
+    """
+
+    def __init__(self, path: pathlib.Path):
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.position = 0
+
+    def write(self, data) -> int:
+        view = memoryview(data).cast("B")
+        while view:
+            view = view[os.write(self.fd, view):]
+        self.position += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self.position
+
+    def flush(self) -> None:
+        """Nothing is buffered here."""
+
+    def fileno(self) -> int:
+        return self.fd
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+    def truncate_and_close(self, size: int) -> None:
+        """Cut the file back to ``size`` bytes and close it, ignoring further OS errors."""
+        for step in (lambda: os.ftruncate(self.fd, size), lambda: os.close(self.fd)):
+            try:
+                step()
+            except OSError:
+                pass
+
+
 class BagWriter:
     """Writes raw CDR messages to a rosbag2-compatible MCAP bag directory."""
 
@@ -135,7 +188,8 @@ class BagWriter:
         self.directory.mkdir(parents=True, exist_ok=True)
         self.compression = compression
         self.file_name = f"{self.directory.name}_0.mcap"
-        self._fh = open(self.directory / self.file_name, "wb")
+        self.path = self.directory / self.file_name
+        self._fh = _File(self.path)
         self._writer = Writer(self._fh, chunk_size=chunk_size, compression=COMPRESSION[compression])
         self._writer.start(profile="ros2", library="ilc_nodes.bag")
         self._schemas: dict[str, int] = {}
@@ -145,7 +199,9 @@ class BagWriter:
         self.end_ns = 0
         self.bytes_written = 0
         self.closed = False
+        self.error = ""  # why writing stopped (BagWriteError's message), "" while it works
         self._write_metadata()
+        self._mark_consistent()
 
     def add_topic(self, topic: str, msgtype: str, offered_qos: str | None = None) -> int:
         if topic in self.topics:
@@ -162,11 +218,16 @@ class BagWriter:
         return cid
 
     def write(self, channel_id: int, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
+        """Add one message (written out when its chunk is full). Raises BagWriteError."""
+        self._check_open()
         entry = self._channels[channel_id]
-        self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
-                                 publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
-                                 sequence=entry["count"])
         entry["count"] += 1
+        try:
+            self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
+                                     publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+                                     sequence=entry["count"] - 1)
+        except OSError as exc:
+            raise self._fail(exc) from None
         self.bytes_written += len(data)
         self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
         self.end_ns = max(self.end_ns, log_time_ns)
@@ -176,21 +237,59 @@ class BagWriter:
         return sum(t["count"] for t in self.topics.values())
 
     def flush(self, sync: bool = False) -> None:
-        """Close the open chunk, write it out, and update metadata.yaml."""
-        self._writer.flush()
-        if sync:
-            os.fsync(self._fh.fileno())
-        self._write_metadata()
+        """Close the open chunk, write it out, and update metadata.yaml. Raises BagWriteError."""
+        self._check_open()
+        try:
+            self._writer.flush()
+            if sync:
+                os.fsync(self._fh.fileno())
+            self._write_metadata()
+        except OSError as exc:
+            raise self._fail(exc) from None
+        self._mark_consistent()
 
     def close(self) -> None:
+        """Write the summary and footer, fsync, the final metadata.yaml. Does nothing after a
+        write error. Raises BagWriteError if one of these last writes fails."""
         if self.closed:
             return
-        self._writer.finish()
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        try:
+            self._writer.finish()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            raise self._fail(exc) from None
         self._fh.close()
         self.closed = True
-        self._write_metadata()
+        try:
+            self._write_metadata()
+        except OSError as exc:  # the .mcap file is complete: keep it, say how to renew metadata.yaml
+            self.error = (f"cannot write {self.directory / 'metadata.yaml'}: {exc.strerror or exc}; the .mcap file is "
+                          f"complete, `ilc log reindex {self.directory}` rewrites metadata.yaml")
+            raise BagWriteError(self.error, 0) from None
+
+    def _check_open(self) -> None:
+        if self.closed:
+            raise BagWriteError(self.error or f"bag {self.path} is closed", 0)
+
+    def _mark_consistent(self) -> None:
+        """The file up to here and metadata.yaml describe the same messages."""
+        self._consistent = (self._fh.tell(), {t: e["count"] for t, e in self.topics.items()},
+                            self.start_ns, self.end_ns, self.bytes_written)
+
+    def _fail(self, exc: OSError) -> BagWriteError:
+        """Back to the last consistent state: file truncated there and closed, counts restored."""
+        size, counts, self.start_ns, self.end_ns, self.bytes_written = self._consistent
+        lost = 0
+        for topic, entry in self.topics.items():
+            lost += entry["count"] - counts.get(topic, 0)
+            entry["count"] = counts.get(topic, 0)
+        if not self.closed:
+            self._fh.truncate_and_close(size)
+        self.closed = True
+        reason = exc.strerror or str(exc)
+        self.error = (f"cannot write bag {self.path}: {reason}; the bag keeps the {self.message_count} messages "
+                      f"of metadata.yaml")
+        return BagWriteError(f"{self.error} ({lost} later message(s) lost)", lost)
 
     def _write_metadata(self) -> None:
         write_metadata(self.directory, self.file_name, self.start_ns or 0, self.end_ns,
@@ -221,8 +320,12 @@ def write_metadata(directory, file_name: str, start_ns: int, end_ns: int, topics
     }
     directory = pathlib.Path(directory)
     tmp = directory / ".metadata.yaml.tmp"
-    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
-    os.replace(tmp, directory / "metadata.yaml")
+    try:
+        tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
+        os.replace(tmp, directory / "metadata.yaml")
+    except OSError:
+        tmp.unlink(missing_ok=True)  # the previous metadata.yaml stays in force
+        raise
 
 
 # --- reading ----------------------------------------------------------------------------------
@@ -383,5 +486,5 @@ def deserializer():
     return decode
 
 
-__all__ = ["BagWriter", "BagMessage", "ReadResult", "full_definition", "qos_yaml", "read_bag", "reindex",
-           "deserializer", "is_bag", "mcap_path", "check_mcap", "write_metadata"]
+__all__ = ["BagWriter", "BagWriteError", "BagMessage", "ReadResult", "full_definition", "qos_yaml", "read_bag",
+           "reindex", "deserializer", "is_bag", "mcap_path", "check_mcap", "write_metadata"]

@@ -9,9 +9,12 @@ queues the bytes; a writer thread writes them (ilc_nodes.bag). The queue is boun
 and logged. A chunk is closed at least every ``flush_period`` s. SIGINT/SIGTERM drain the queue
 and finalise the bag (summary, footer, metadata.yaml).
 
-Parameters: output (bag directory; default ilc_log_<UTC time>), topics (string array),
-compression (zstd|lz4|none), chunk_size [bytes], flush_period [s], queue_size [messages],
-queue_bytes [bytes], discovery_period [s].
+A write error (e.g. the disk is full) is logged at ERROR with the bag's path and the count of
+lost messages; the bag is cut back to its last consistent chunk (ilc_nodes.bag), the callback
+stops queueing (it never waits for a dead writer) and the node exits with status 1.
+
+Parameters (ilc_topics.parameters; wrong types, ranges and unknown names are one-line errors):
+see SPECS.
 """
 
 from __future__ import annotations
@@ -24,14 +27,25 @@ import threading
 import time
 
 import rclpy
+from ilc_topics.parameters import Param, declare, init_or_exit
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from ilc_nodes.bag import BagWriter, qos_yaml
+from ilc_nodes.bag import COMPRESSION, BagWriteError, BagWriter, qos_yaml
 
 TYPES = ("ilc_msgs/msg/Trial", "ilc_msgs/msg/Feedforward", "ilc_msgs/msg/LearningStatus")
+SPECS = [
+    Param("output", "", "bag directory (must not exist or be empty); '' = ilc_log_<UTC time>"),
+    Param("topics", [""], "topics to record; [''] = every Trial / Feedforward / LearningStatus topic discovered"),
+    Param("compression", "zstd", "chunk compression", choices=tuple(COMPRESSION)),
+    Param("chunk_size", 4 << 20, "chunk size", unit="bytes", above=0),
+    Param("flush_period", 1.0, "longest time a chunk stays open", unit="s", above=0.0),
+    Param("queue_size", 256, "write queue", unit="messages", above=0),
+    Param("queue_bytes", 256 << 20, "write queue", unit="bytes", above=0),
+    Param("discovery_period", 0.5, "topic discovery period", unit="s", above=0.0),
+]
 
 
 def subscription_qos(msgtype: str) -> QoSProfile:
@@ -44,32 +58,30 @@ def subscription_qos(msgtype: str) -> QoSProfile:
 class TrialLoggerNode(Node):
     def __init__(self):
         super().__init__("trial_logger")
-        p = self.declare_parameter
+        v = declare(self, SPECS)
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d_%H%M%S")
-        output = p("output", f"ilc_log_{stamp}").value
-        self.wanted = [t for t in p("topics", [""]).value if t]
-        compression = p("compression", "zstd").value
-        chunk_size = int(p("chunk_size", 4 << 20).value)
-        self.flush_period = float(p("flush_period", 1.0).value)
-        queue_size = int(p("queue_size", 256).value)
-        discovery_period = float(p("discovery_period", 0.5).value)
-        self.bag = BagWriter(output, compression=compression, chunk_size=chunk_size)
-        self.queue_bytes = int(p("queue_bytes", 256 << 20).value)
-        self.queue: queue.Queue = queue.Queue(maxsize=max(1, queue_size))
+        self.wanted = [t for t in v["topics"] if t]
+        self.flush_period = v["flush_period"]
+        self.queue_bytes = v["queue_bytes"]
+        self.bag = BagWriter(v["output"] or f"ilc_log_{stamp}", compression=v["compression"],
+                             chunk_size=v["chunk_size"])
+        self.queue: queue.Queue = queue.Queue(maxsize=v["queue_size"])
         self._pending = 0  # bytes queued, bounded by queue_bytes
         self._pending_cond = threading.Condition()
         self.subs: dict[str, object] = {}
-        self.lost = 0
+        self.lost = 0  # reported by the middleware
+        self.unwritten = 0  # received but not in the bag (write error)
         self.received = 0
         self.waits = 0
         self.max_fill = 0
         self._last_warn = 0.0
         self._stop = threading.Event()
+        self.failed = threading.Event()  # the bag cannot be written any more
         self._writer = threading.Thread(target=self._write_loop, name="bag-writer", daemon=True)
         self._writer.start()
-        self.create_timer(discovery_period, self._discover)
+        self.create_timer(v["discovery_period"], self._discover)
         self._discover()
-        self.get_logger().info(f"logging to {self.bag.directory} ({compression}); "
+        self.get_logger().info(f"logging to {self.bag.directory} ({v['compression']}); "
                                f"topics: {', '.join(self.wanted) if self.wanted else 'discover ' + ', '.join(TYPES)}")
 
     # --- discovery and subscriptions ------------------------------------------------------
@@ -112,18 +124,40 @@ class TrialLoggerNode(Node):
     # --- callbacks: wiring only ---------------------------------------------------------------
     def _on_message(self, cid: int, data: bytes) -> None:
         self.received += 1
+        if self.failed.is_set() or not self._reserve(len(data)):
+            self.unwritten += 1
+            return
         item = (cid, data, time.time_ns())
-        with self._pending_cond:
-            if self._pending and self._pending + len(data) > self.queue_bytes:
-                self._back_pressure("bytes")
-                self._pending_cond.wait_for(lambda: not self._pending or self._pending + len(data) <= self.queue_bytes)
-            self._pending += len(data)
         try:
             self.queue.put_nowait(item)
         except queue.Full:
             self._back_pressure("messages")
-            self.queue.put(item)
+            while not self._put(item, timeout=0.1):
+                if self.failed.is_set():  # the writer is gone: never wait for it
+                    self.unwritten += 1
+                    return
         self.max_fill = max(self.max_fill, self.queue.qsize())
+
+    def _reserve(self, size: int) -> bool:
+        """Wait until ``size`` more bytes fit in the queue; False if the writer failed meanwhile."""
+        def fits() -> bool:
+            return self.failed.is_set() or not self._pending or self._pending + size <= self.queue_bytes
+
+        with self._pending_cond:
+            if not fits():
+                self._back_pressure("bytes")
+                self._pending_cond.wait_for(fits)
+            if self.failed.is_set():
+                return False
+            self._pending += size
+            return True
+
+    def _put(self, item, timeout: float) -> bool:
+        try:
+            self.queue.put(item, timeout=timeout)
+            return True
+        except queue.Full:
+            return False
 
     def _back_pressure(self, what: str) -> None:
         # The callback waits for the writer: DDS (reliable) holds further samples meanwhile.
@@ -141,6 +175,12 @@ class TrialLoggerNode(Node):
 
     # --- writer thread --------------------------------------------------------------------
     def _write_loop(self) -> None:
+        try:
+            self._write_until_stopped()
+        except BagWriteError as exc:
+            self._on_write_error(exc)
+
+    def _write_until_stopped(self) -> None:
         last_flush = time.monotonic()
         dirty = False
         while True:
@@ -158,20 +198,45 @@ class TrialLoggerNode(Node):
                 self.bag.flush()
                 last_flush, dirty = time.monotonic(), False
 
+    def _on_write_error(self, exc: BagWriteError) -> None:
+        """Stop queueing, count what never reaches the bag, say so at ERROR; main() then exits 1."""
+        with self._pending_cond:
+            self.failed.set()
+            self._pending_cond.notify_all()
+        queued = self._discard_queue()
+        self.unwritten += exc.lost + queued
+        self.get_logger().error(f"{exc}; {queued} queued message(s) lost too ({self.unwritten} so far); "
+                                "the logger stops")
+
+    def _discard_queue(self) -> int:
+        n = 0
+        while True:
+            try:
+                self.queue.get_nowait()
+                n += 1
+            except queue.Empty:
+                return n
+
     def finish(self) -> None:
         self._stop.set()
         self._writer.join()
-        self.bag.close()
+        try:
+            self.bag.close()
+        except BagWriteError as exc:
+            self.get_logger().error(str(exc))
+        self.unwritten += self._discard_queue()  # only after a write error: the writer took all otherwise
         counts = ", ".join(f"{t}: {e['count']}" for t, e in self.bag.topics.items())
-        print(f"[trial_logger] bag {self.bag.directory} finalised: {self.bag.message_count} messages "
+        state = f"closed after a write error ({self.bag.error})" if self.bag.error else "finalised"
+        print(f"[trial_logger] bag {self.bag.directory} {state}: {self.bag.message_count} messages "
               f"({counts}); {self.bag.bytes_written / 1e6:.1f} MB; max queue {self.max_fill}, "
-              f"back-pressure waits {self.waits}, lost {self.lost}", file=sys.stderr, flush=True)
+              f"back-pressure waits {self.waits}, lost {self.lost}, not written {self.unwritten}",
+              file=sys.stderr, flush=True)
 
 
 def main(args=None):
     # Own SIGINT/SIGTERM handling: on a stop request the logger first takes every sample the
     # middleware has already received (acknowledged to the publisher), then finalises the bag.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_or_exit("trial_logger", args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -181,12 +246,14 @@ def main(args=None):
         node = TrialLoggerNode()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop.is_set():
+        while not stop.is_set() and not node.failed.is_set():
             executor.spin_once(timeout_sec=0.1)
-        drain(executor, node)
+        if not node.failed.is_set():
+            drain(executor, node)
+        code = 1 if node.failed.is_set() else 0
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError) as exc:  # ParameterError is a ValueError: one line, no traceback
         print(f"trial_logger: {exc}", file=sys.stderr)
         code = 1
     finally:

@@ -1,8 +1,9 @@
 """Replay node: republishes a trial log's raw CDR messages on their recorded topics.
 
-Parameters: bag (directory or .mcap), wait_for_subscribers (start once every Trial topic has that
-many subscribers, at most 30 s; default 0), rate (speed factor of the recorded timing; 0 = as fast as
-possible), step (publish one trial at a time: the next one on Enter or on a ~/step
+Parameters (SPECS; ilc_topics.parameters: wrong types, ranges and unknown names are one-line
+errors): bag (directory or .mcap, required), wait_for_subscribers (start once every Trial topic has
+that many subscribers, at most 30 s; default 0), rate (speed factor of the recorded timing; 0 = as
+fast as possible), step (publish one trial at a time: the next one on Enter or on a ~/step
 std_srvs/Trigger call), prefix (namespace prepended to every topic, '' = the recorded ones).
 The node exits when the log is exhausted.
 """
@@ -15,11 +16,21 @@ import time
 
 import rclpy
 import rclpy.duration
+from ilc_topics.parameters import Param, ParameterError, declare, init_or_exit
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from ilc_nodes.bag import read_bag
 from ilc_nodes.trial_logger_node import subscription_qos
+
+SPECS = [
+    Param("bag", "", "bag directory or .mcap file to replay (required)"),
+    Param("rate", 1.0, "speed factor of the recorded timing; 0 = as fast as possible", minimum=0.0),
+    Param("step", False, "one trial at a time: the next on Enter or a ~/step call"),
+    Param("prefix", "", "namespace prepended to every recorded topic; '' = the recorded ones"),
+    Param("wait_for_subscribers", 0, "start once every Trial topic has this many subscribers (at most 30 s)",
+          minimum=0),
+]
 
 
 class ReplayNode(Node):
@@ -29,16 +40,12 @@ class ReplayNode(Node):
 
         import ilc_msgs.msg
 
-        p = self.declare_parameter
-        self.path = p("bag", "").value
-        self.rate = float(p("rate", 1.0).value)
-        self.step = bool(p("step", False).value)
-        prefix = p("prefix", "").value.rstrip("/")
-        self.wait_subscribers = int(p("wait_for_subscribers", 0).value)
+        v = declare(self, SPECS)
+        self.path, self.rate, self.step = v["bag"], v["rate"], v["step"]
+        prefix = v["prefix"].rstrip("/")
+        self.wait_subscribers = v["wait_for_subscribers"]
         if not self.path:
-            raise ValueError("parameter bag is required")
-        if self.rate < 0:
-            raise ValueError(f"rate must be >= 0, got {self.rate}")
+            raise ParameterError("parameter bag: a bag directory or .mcap file is required")
         self.log = read_bag(self.path)
         self.pubs = {}
         for topic, (msgtype, _) in self.log.topics.items():
@@ -92,7 +99,7 @@ class ReplayNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    init_or_exit("replay", args)
     node = None
     code = 0
     try:
@@ -105,7 +112,7 @@ def main(args=None):
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError) as exc:  # ParameterError is a ValueError: one line, no traceback
         print(f"replay: {exc}", file=sys.stderr)
         code = 1
     finally:

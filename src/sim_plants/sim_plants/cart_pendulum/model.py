@@ -2,17 +2,20 @@
 
 State x(k) = [y(k), y(k+1), z(k), z(k+1)] (tip position y, cart position z, in m), input
 u(k) the ILC adjustment of the feedback reference (4.56), force c = kappa_0 (r + u) - K x (4.55).
-The same code runs on floats (truth simulation, ``math``) and CasADi symbols (control model,
-inverse), selected by the ``lib`` argument.
+The same code runs on floats (``math``) and CasADi symbols (truth step, control model, inverse),
+selected by the ``lib`` argument; the truth recursion runs as compiled C (sim_plants.plant.StepLoop).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+
+from sim_plants.plant import StepLoop
 
 N_THETA = 10  # Mc, Mp, H, dc, dp, kappa_0..kappa_4 (the parameters perturbed by 4.58)
 
@@ -118,19 +121,34 @@ def casadi_inverse(th: CartPendulumParams, Ts: float, g: float, max_angle: float
             ca.Function("guard", args, [math.sin(max_angle) ** 2 - s * s]))
 
 
+@functools.cache
+def truth_step(Ts: float, g: float) -> ca.Function:
+    """One step of the recursion (x, w = [r(k), u(k), omega_c(k)], theta = params.vector()) -> (x(k+1), x(k+1)).
+
+    Force (4.55)-(4.56) plus the force noise omega_c [N], accelerations (4.48)-(4.53), forward Euler (4.54);
+    the pendulum leaving |psi| < 90 deg makes x(k+1) NaN.
+    """
+    x, w, th = ca.SX.sym("x", 4), ca.SX.sym("w", 3), ca.SX.sym("theta", N_THETA)
+    params = CartPendulumParams(th[0], th[1], th[2], th[3], th[4], tuple(th[5 + i] for i in range(5)))
+    c = force(x, w[0], w[1], params) + w[2]
+    x_next = ca.vertcat(*euler_step(x, *accelerations(x, c, params, Ts, g, _Casadi), Ts))
+    return ca.Function("cart_pendulum_truth_step", [x, w, th], [x_next, x_next])
+
+
+@functools.cache
+def _truth_loop(Ts: float, g: float) -> StepLoop:
+    return StepLoop(truth_step(Ts, g))
+
+
 def simulate(th: CartPendulumParams, r, u, Ts: float, g: float, force_noise=None) -> np.ndarray:
     """States x(0..n-1) (n x 4) of the recursion from x(0) = 0 for reference r and input u
     (length n), with optional additive force noise omega_c(k) [N]. Raises ValueError if
     the pendulum leaves |psi| < 90 deg."""
     n = len(r)
-    X = np.zeros((n, 4))
-    x = (0.0, 0.0, 0.0, 0.0)
-    for k in range(n - 1):
-        c = force(x, r[k], u[k], th) + (0.0 if force_noise is None else force_noise[k])
-        try:
-            ydd, zdd = accelerations(x, c, th, Ts, g)
-        except (ValueError, ZeroDivisionError):
-            raise ValueError(f"cart-pendulum left the valid range |psi| < 90 deg at k={k}") from None
-        x = euler_step(x, ydd, zdd, Ts)
-        X[k + 1] = x
+    noise = np.zeros(n) if force_noise is None else np.asarray(force_noise, dtype=float)
+    W = np.column_stack([np.asarray(r, dtype=float), np.asarray(u, dtype=float), noise])[: n - 1]
+    X = np.vstack([np.zeros((1, 4)), _truth_loop(float(Ts), float(g)).run(np.zeros(4), W, th.vector())])
+    bad = np.flatnonzero(~np.all(np.isfinite(X), axis=1))
+    if bad.size:
+        raise ValueError(f"cart-pendulum left the valid range |psi| < 90 deg at k={bad[0] - 1}")
     return X

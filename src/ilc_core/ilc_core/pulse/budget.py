@@ -154,18 +154,20 @@ def check(req, time_budget: float | None = None, fraction: float = DEFAULT_MEMOR
     """The Estimate of ``req``; BudgetError naming the field when it exceeds the memory limit or ``time_budget``."""
     est = estimate(req)
     limit = memory_limit(fraction)
+
+    def fits(e: Estimate) -> bool:
+        return e.bytes <= limit and (time_budget is None or e.seconds <= time_budget)
+
     if est.bytes > limit:
-        raise BudgetError(_refusal(req, est, f"needs {_size(est.bytes)} of memory, more than the limit "
-                                             f"{_size(limit)} ({fraction:.0%} of the available memory)",
-                                   est.memory_field, lambda e: e.bytes <= limit))
-    if time_budget is not None and est.seconds > time_budget:
-        raise BudgetError(_refusal(req, est, f"would take ~{est.seconds:.3g} s, more than the time budget "
-                                             f"{time_budget:g} s", est.time_field,
-                                   lambda e: e.seconds <= time_budget))
+        raise BudgetError(_refusal(req, f"needs {_size(est.bytes)} of memory, more than the limit {_size(limit)} "
+                                        f"({fraction:.0%} of the available memory)", est.memory_field, fits))
+    if not fits(est):
+        raise BudgetError(_refusal(req, f"would take ~{est.seconds:.3g} s, more than the time budget "
+                                        f"{time_budget:g} s", est.time_field, fits))
     return est
 
 
-def _refusal(req, est: Estimate, what: str, field: str, fits: Callable[[Estimate], bool]) -> str:
+def _refusal(req, what: str, field: str, fits: Callable[[Estimate], bool]) -> str:
     value = {"reference_order": req.reference_order, "pulse_length": req.pulse_length,
              "reference": req.reference.size if req.reference is not None else 0}[field]
     text = f"request too large: {req.method} with {field} {value} {what}"

@@ -13,7 +13,9 @@ from collections import defaultdict
 import numpy as np
 
 from ilc_core.metrics import trial_metrics
+from ilc_core.supervisor import STATE_DIVERGING, STATE_HELD
 from ilc_nodes.bag import deserializer, read_bag
+from ilc_nodes.plots import Series
 
 TRIAL = "ilc_msgs/msg/Trial"
 STATUS = "ilc_msgs/msg/LearningStatus"
@@ -132,12 +134,9 @@ def export_csv(path, directory) -> list[str]:
 
 def plot(path, output, trials: list[int] | None = None, topic: str | None = None) -> str:
     """PNG: error norm vs trial (log scale) for every plant, and input/output overlays of chosen trials."""
-    import matplotlib
+    from ilc_nodes.plots import agg, draw_nrmse, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
-
+    plt = agg()
     data = load(path)
     topics = [topic] if topic else sorted(data["trials"])
     if not topics or not all(data["trials"].get(t) for t in topics):
@@ -149,17 +148,8 @@ def plot(path, output, trials: list[int] | None = None, topic: str | None = None
     if missing:
         raise ValueError(f"trial(s) {missing} not in the log (it has {indices[0]}..{indices[-1]})")
     fig, axes = plt.subplots(4, 1, figsize=(9, 12.5), constrained_layout=True)
-    ax = axes[0]
-    for t in topics:
-        rows = [(int(m.trial), trial_metrics(*signals(m)[::2])) for m in data["trials"][t]]
-        ax.semilogy([k for k, _ in rows], [max(m["nrmse"], 1e-300) for _, m in rows], "o-", label=f"{t} NRMSE")
-    ax.set_xlabel("trial")
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_ylabel("NRMSE = RMS(r - y) / max|r|")  # ilc_core.metrics
     plants = sorted({data["trials"][t][0].plant for t in topics})
-    ax.set_title(f"error norm vs trial ({', '.join(plants)})")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    draw_nrmse(axes[0], [trial_series(t, data) for t in topics], f"error norm vs trial ({', '.join(plants)})")
     by_trial = {int(m.trial): m for m in main}
     r0 = signals(by_trial[chosen[0]])[0]
     t_axis = np.arange(r0.size) * main[0].sample_time
@@ -179,6 +169,18 @@ def plot(path, output, trials: list[int] | None = None, topic: str | None = None
     for a in axes[1:]:
         a.grid(True, alpha=0.3)
         a.legend(fontsize=8)
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return str(output)
+    return save(fig, output)
+
+
+def trial_series(topic: str, data: dict) -> Series:
+    """NRMSE per logged trial of ``topic``; stale trials, and the trials its learner reported held or
+    diverging (LearningStatus in the same namespace), marked."""
+    msgs = data["trials"][topic]
+    namespace = topic.rsplit("/", 1)[0]
+    states = {int(s.trial): s.state for st, items in data["status"].items()
+              if st.rsplit("/", 1)[0] == namespace for s in items}
+    marks = {"stale": [int(m.trial) for m in msgs if m.stale],
+             "held": [k for k, s in states.items() if s == STATE_HELD],
+             "diverging": [k for k, s in states.items() if s == STATE_DIVERGING]}
+    return Series(f"{topic} NRMSE", [int(m.trial) for m in msgs],
+                  [trial_metrics(*signals(m)[::2])["nrmse"] for m in msgs], marks)

@@ -7,6 +7,8 @@ both call the same Plant.run_trial and Law.update, so the numbers agree.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from contextvars import ContextVar
 
 import numpy as np
 
@@ -14,6 +16,17 @@ from ilc_core.law import Law
 from ilc_core.metrics import trial_metrics
 from sim_plants.plant import Plant, PlantSetup
 from sim_plants.registry import get_setup
+
+# Called after every trial of an offline experiment with (trials done, trials asked, the trial's row);
+# the command line sets it to show progress, library users may too. Unset: nothing is reported.
+TRIAL_PROGRESS: ContextVar[Callable[[int, int, dict], None] | None] = ContextVar("trial_progress", default=None)
+
+
+def report_trial(done: int, total: int, row: dict) -> None:
+    """Tell the TRIAL_PROGRESS callback (if any) that trial ``done`` of ``total`` finished with ``row``."""
+    callback = TRIAL_PROGRESS.get()
+    if callback is not None:
+        callback(done, total, row)
 
 
 class ExperimentError(ValueError):
@@ -52,6 +65,7 @@ def run_trials(truth: Plant, learner: Law, reference, trials: int) -> dict:
         except ValueError as exc:
             raise _stopped(exc, f"update after trial {j}", learner, rows) from exc
         update_seconds.append(time.perf_counter() - t0)
+        report_trial(j + 1, trials, rows[-1])
     return {"law": learner.name, "trials": rows, "update_seconds": update_seconds}
 
 

@@ -19,7 +19,8 @@ def register(sub):
                    help="plant description file (docs/your_machine.md): the law learns on its model")
     p.add_argument("--truth-file", metavar="FILE.yaml",
                    help="with --model-file: simulate this file's truth instead of the model file's")
-    p.add_argument("--law", help="learning law (default: the plant's default law)")
+    p.add_argument("--law", help="learning law, or several separated by commas (each runs on the same truth "
+                                  "and seed; default: the plant's default law)")
     p.add_argument("--trials", type=int, default=10, help="number of trials K (default 10)")
     p.add_argument("--reference", help="reference samples, .csv (last column) or .npy")
     p.add_argument("--seed", type=int, default=0, help="noise seed of the truth plant (default 0)")
@@ -28,7 +29,9 @@ def register(sub):
                         "(default: the plant's documented value)")
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                    help="law option, value parsed as JSON when possible (repeatable)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (with several laws: {\"runs\": [one object per law]})")
+    p.add_argument("--plot", metavar="FILE.png", help="write a PNG of NRMSE per trial (every law overlaid)")
     p.set_defaults(func=run)
 
 
@@ -74,14 +77,51 @@ def experiment_setup(args):
 
 
 def run(args):
-    from sim_plants.experiment import run_experiment
+    from ilc_nodes.cli.progress import Counter
+    from sim_plants.experiment import TRIAL_PROGRESS, run_experiment
 
     try:
         setup = experiment_setup(args)
-        law = args.law or setup.default_law
-        result = run_experiment(setup, law, args.trials, seed=args.seed,
-                                model_error=args.model_error, reference_path=args.reference,
-                                options=parse_options(args.option))
+        laws = [law.strip() for law in (args.law or setup.default_law).split(",") if law.strip()]
+        if not laws:
+            raise CommandError("--law needs at least one law name")
+        for law in laws:
+            setup.check_law(law)
+        results = []
+        for law in laws:
+            counter = Counter("ilc experiment", f"{setup.name} {law}: trial", args.json)
+            token = TRIAL_PROGRESS.set(show_nrmse(counter))
+            try:
+                results.append(run_experiment(setup, law, args.trials, seed=args.seed,
+                                              model_error=args.model_error, reference_path=args.reference,
+                                              options=parse_options(args.option)))
+            finally:
+                TRIAL_PROGRESS.reset(token)
+                counter.done()
     except (KeyError, ValueError, OSError) as exc:
         raise CommandError(str(exc.args[0] if isinstance(exc, KeyError) else exc)) from exc
-    emit(result, args.json, table)
+    if args.plot:
+        plot(args.plot, results)
+    if len(results) == 1:
+        emit(results[0], args.json, table)
+    else:
+        emit({"runs": results}, args.json, lambda obj: "\n\n".join(table(r) for r in obj["runs"]))
+
+
+def show_nrmse(counter):
+    """A TRIAL_PROGRESS callback: the counter with the trial's NRMSE."""
+    return lambda done, total, row: counter(done, total, f"NRMSE {row['nrmse']:.3g}")
+
+
+def plot(path: str, results: list[dict]) -> None:
+    """PNG of NRMSE per trial, one curve per law (ilc_nodes.plots)."""
+    from ilc_nodes.plots import Series, nrmse_png
+
+    series = [Series(f"law {r['law']}", [row["trial"] for row in r["trials"]], [row["nrmse"] for row in r["trials"]])
+              for r in results]
+    first = results[0]
+    title = f"{first['plant']}: offline experiment, seed {first['seed']}"
+    try:
+        nrmse_png(path, series, title)
+    except OSError as exc:
+        raise CommandError(f"cannot write {path}: {exc.strerror or exc}") from exc

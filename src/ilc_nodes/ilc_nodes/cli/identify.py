@@ -17,19 +17,16 @@ noisy h is never reproduced to the loader's automatic 1e-6), and ``reference: {f
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import pathlib
-import sys
-import threading
 from dataclasses import dataclass
 
 import numpy as np
 
 from ilc_nodes.cli.common import CommandError, emit
+from ilc_nodes.cli.progress import stage
 
 DEFAULT_MAX_LENGTH = 200
-PROGRESS_DELAY = 2.0  # [s] a stage still running after this long is announced on a terminal
 CSV_COLUMNS = {"u": ("u", "input"), "y": ("y", "output"), "trial": ("trial",), "reference": ("reference", "r"),
                "t": ("t",)}
 
@@ -69,22 +66,6 @@ class Recording:
     sample_time: float
     trials: list[tuple[int, np.ndarray, np.ndarray]]
     reference: np.ndarray | None
-
-
-@contextlib.contextmanager
-def _progress(text: str):
-    """Announce ``text`` on stderr if it is a terminal and the stage takes longer than PROGRESS_DELAY."""
-    timer = None
-    if sys.stderr.isatty():
-        timer = threading.Timer(PROGRESS_DELAY, lambda: print(f"ilc identify: {text} ...", file=sys.stderr,
-                                                              flush=True))
-        timer.daemon = True
-        timer.start()
-    try:
-        yield
-    finally:
-        if timer is not None:
-            timer.cancel()
 
 
 # --- sources --------------------------------------------------------------------------------------
@@ -257,7 +238,7 @@ def identify(split, sample_time: float, length: int | None, order: int | None, r
     if m > shortest:
         raise CommandError(f"--length {m} exceeds the {shortest} samples of the shortest fitting trial")
     samples = sum(u.size for _, u, _ in fit)
-    with _progress(f"estimating {m} Markov parameters from {len(fit)} trials ({samples} samples)"):
+    with stage("ilc identify", f"estimating {m} Markov parameters from {len(fit)} trials ({samples} samples)"):
         try:
             est = estimate_markov([(u, y) for _, u, y in fit], m, regularisation)
         except ValueError as exc:
@@ -336,7 +317,7 @@ def _table(obj: dict) -> str:
 def run(args) -> None:
     units = {k: v for k, v in (("input", args.input_unit), ("output", args.output_unit)) if v is not None}
     regularisation = _regularisation(args.regularisation)
-    with _progress(f"reading {args.source}"):
+    with stage("ilc identify", f"reading {args.source}"):
         rec = read_source(args.source, args.plant, args.sample_time)
     split = split_trials(rec, args.validation)
     reference = reference_for(rec, args.reference)

@@ -8,7 +8,6 @@ monitor started late shows the recent history first.
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
@@ -116,25 +115,10 @@ def run(args):
 
 
 def write_png(path: str, rows: list[dict]) -> None:
-    import matplotlib
+    """NRMSE per trial so far, held and diverging trials marked (ilc_nodes.plots)."""
+    from ilc_nodes.plots import Series, nrmse_png
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=100)
-    trials = [r["trial"] for r in rows]
-    nrmse = [r["nrmse"] if math.isfinite(r["nrmse"]) and r["nrmse"] > 0 else math.nan for r in rows]
-    ax.semilogy(trials, nrmse, "o-", ms=3, label=f"{rows[-1]['plant']}, law {rows[-1]['law']}")
-    for state, marker, colour in (("diverging", "x", "tab:red"), ("held", "s", "tab:gray")):
-        pts = [(r["trial"], n) for r, n in zip(rows, nrmse) if r["state"] == state]
-        if pts:
-            ax.plot(*zip(*pts), marker, color=colour, ls="none", label=state)
-    ax.set_xlabel("trial")
-    ax.set_ylabel("NRMSE (RMS(e) / max|r|)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="upper right")
-    fig.tight_layout()
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, path)
+    marks = {state: [r["trial"] for r in rows if r["state"] == state] for state in ("held", "diverging")}
+    last = rows[-1]
+    nrmse_png(path, [Series(f"{last['plant']}, law {last['law']}", [r["trial"] for r in rows],
+                            [r["nrmse"] for r in rows], marks)], title="ilc monitor: live trials")

@@ -159,6 +159,8 @@ class EjetSetup(PlantSetup):
         If the truth leaves the model's validity (EjetValidityError) the experiment stops
         there; the completed trials are returned with ``"stopped"`` giving the reason.
         """
+        from sim_plants.experiment import report_trial
+
         if trials < 1:
             raise ValueError(f"trials must be >= 1, got {trials}")
         reference = self.reference(reference_path)
@@ -178,6 +180,7 @@ class EjetSetup(PlantSetup):
             t0 = time.perf_counter()
             u = learner.update(trial.input, trial.output)
             update_seconds.append(time.perf_counter() - t0)
+            report_trial(j + 1, trials, rows[-1])
         return result
 
 

@@ -160,6 +160,8 @@ class MurdSetup(PlantSetup):
 
     def run_experiment(self, law, trials, seed=0, model_error=None, reference_path=None, options=None) -> dict:
         """Trials of the three axes with the same law name, options and seed; per-trial contour error."""
+        from sim_plants.experiment import report_trial
+
         if trials < 1:
             raise ValueError(f"trials must be >= 1, got {trials}")
         self.check_law(law)
@@ -176,6 +178,7 @@ class MurdSetup(PlantSetup):
             t0 = time.perf_counter()
             inputs = [learner.update(r.input, r.output) for learner, r in zip(learners, results)]
             update_seconds.append(time.perf_counter() - t0)
+            report_trial(j + 1, trials, rows[-1])
         return {"law": law, "trials": rows, "update_seconds": update_seconds,
                 "table1_um": {"initial": table1_um(rows[0]), "final": table1_um(rows[-1])},
                 "switches": {a: learner.get_state().get("switch_trials", np.zeros(0)).tolist()

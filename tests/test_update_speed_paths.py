@@ -1,0 +1,116 @@
+"""The fast paths of the learner updates (issue 15) give the numbers of the plain paths.
+
+- CasADi lifted maps compiled to C (ilc_core.nonlinear.compiled) against the virtual machine;
+  the fallback when compilation is off or fails; the disk cache.
+- PWA stable inverse: one scan across locations with equal blocks, and the Thm 5.3 locations
+  from the forward pass only, against a literal step-by-step recursion of eq. 5.59-5.61.
+"""
+
+import numpy as np
+import pytest
+
+from ilc_core.inversion.pwa import PWAStableInverse
+from ilc_core.laws.ililc import IlilcLaw
+from ilc_core.nonlinear import compiled as comp
+from sim_plants.cart_pendulum.setup import CartPendulumSetup, rest_to_rest
+from sim_plants.printhead.models import control_model
+from sim_plants.printhead.rates import downsample
+from sim_plants.printhead.setup import PrintheadSetup
+
+needs_cc = pytest.mark.skipif(comp.compiler() is None, reason="no C compiler")
+
+
+def _cart_inverse(n=601):
+    r = np.resize(rest_to_rest(400, 40, 100, 60, 0.3), n)
+    return r, CartPendulumSetup().inverse(r)
+
+
+def _cart_point(r):
+    y_l = r[2:] + 1e-4 * np.random.default_rng(0).standard_normal(r.size - 2)
+    return y_l, r[2:] - y_l
+
+
+def _rel(a, b):
+    return np.max(np.abs(a - b)) / np.max(np.abs(b))
+
+
+@needs_cc
+def test_compiled_cart_pendulum_inverse_equals_the_virtual_machine(tmp_path, monkeypatch):
+    monkeypatch.setenv("ILC_CACHE_DIR", str(tmp_path))
+    r, fast = _cart_inverse()
+    y_l, v = _cart_point(r)
+    monkeypatch.setenv("ILC_COMPILE", "0")
+    _, plain = _cart_inverse()
+    want_u, want_jv = plain.value(y_l), plain.jvp(y_l, v)
+    assert plain.backends == {"value_g": "sx", "jvp_g": "sx"}
+    monkeypatch.delenv("ILC_COMPILE")
+    got_u, got_jv = fast.value(y_l), fast.jvp(y_l, v)
+    assert fast.backends == {"value_g": "compiled", "jvp_g": "compiled"}
+    assert _rel(got_u, want_u) <= 1e-12 and _rel(got_jv, want_jv) <= 1e-12
+    # the ILILC update through the compiled JVP equals the one through the virtual machine
+    u = np.zeros(r.size)
+    y = np.r_[r[:2], y_l]
+    assert _rel(IlilcLaw(r, fast).update(u, y), IlilcLaw(r, plain).update(u, y)) <= 1e-12
+
+
+@needs_cc
+def test_compiled_library_is_cached_on_disk(tmp_path, monkeypatch):
+    monkeypatch.setenv("ILC_CACHE_DIR", str(tmp_path))
+    r, first = _cart_inverse()
+    y_l, v = _cart_point(r)
+    first.jvp(y_l, v)
+    libs = sorted(tmp_path.glob("*.so"))
+    assert len(libs) == 1 and libs[0].name.startswith("jvp_g-")
+    stamp = libs[0].stat().st_mtime_ns
+    _, second = _cart_inverse()
+    np.testing.assert_array_equal(second.jvp(y_l, v), first.jvp(y_l, v))
+    assert sorted(tmp_path.glob("*.so")) == libs and libs[0].stat().st_mtime_ns == stamp  # loaded, not rebuilt
+
+
+def test_a_failing_compiler_falls_back_to_the_virtual_machine(tmp_path, monkeypatch):
+    monkeypatch.setenv("ILC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", "false")  # found, but every compilation fails
+    r, inv = _cart_inverse()
+    y_l, v = _cart_point(r)
+    jv = inv.jvp(y_l, v)
+    assert inv.backends["jvp_g"] == "sx" and not list(tmp_path.glob("*.so"))
+    monkeypatch.setenv("ILC_COMPILE", "0")
+    assert comp.compiler() is None
+    _, plain = _cart_inverse()
+    np.testing.assert_array_equal(plain.jvp(y_l, v), jv)
+
+
+@pytest.fixture(scope="module")
+def printhead_switching():
+    """Control-rate reference, inverse and a measured output whose inverse switches location."""
+    setup = PrintheadSetup()
+    r = setup.default_reference()
+    truth, law = setup.truth(r, seed=0), setup.make_law("ililc", r)
+    res = truth.run_trial(law.initial_input())  # feedback only: large errors, the PD gain switches
+    r_slow = downsample(r, 2)
+    inverse = PWAStableInverse(control_model(r_slow))
+    return inverse, downsample(res.output, 2)[1:]
+
+
+def _literal_jvp(inv, q, v):
+    """d u of eq. 5.59-5.61 / 5.79 stepped one sample at a time with each location's own blocks."""
+    K, s = inv.size, inv.n_s
+    xs, xu = np.zeros((K, s)), np.zeros((K, inv.Au.shape[1]))
+    for k in range(K - 1):
+        xs[k + 1] = inv.As[q[k]] @ xs[k] + inv.Bs[q[k]] * v[k]
+    k_end = K - 1 if inv.terminal == "last" else K
+    nxt = np.zeros(inv.Au.shape[1])
+    for k in range(k_end - 1, -1, -1):
+        nxt = inv.Au_inv[q[k]] @ (nxt - inv.Bu[q[k]] * v[k])
+        xu[k] = nxt
+    return np.einsum("kn,kn->k", inv.Ct[q], np.hstack([xs, xu])) + inv.explicit.Dbar[q] * v
+
+
+def test_pwa_inverse_jvp_equals_the_literal_switched_recursion(printhead_switching):
+    inv, y = printhead_switching
+    q = inv.trajectories(y)[2]
+    assert np.count_nonzero(np.diff(q)) >= 2  # the sequence really switches
+    assert inv._fwd.representative.tolist() == [0, 0]  # equal blocks: one run across the switches
+    v = np.random.default_rng(1).standard_normal(y.size)
+    np.testing.assert_array_equal(inv._locations(y), q)  # forward pass only, same locations
+    assert _rel(inv.jvp(y, v), _literal_jvp(inv, q, v)) <= 1e-9

@@ -8,6 +8,8 @@ Every figure is the median of several runs, next to its baselines measured in th
 * cart-pendulum and MSD trials: compiled against the former Python loops, and the estimated time of the
   Table 4.2 study (20 bins x 50 models x 50 trials, ILILC and gradient ILC) on 2 cores with the law updates;
 * the one-off compile time of each step library with an empty cache (a temporary ILC_ROS_CACHE).
+Wall-clock seconds (``*_s``); ``*_cpu_s`` is the process CPU time of the same call, which other jobs on shared
+cores inflate less.
 Run: python bench/bench_truth.py  (about a minute).
 """
 
@@ -44,12 +46,13 @@ CORES = 2
 TABLE_4_2_MODELS, TABLE_4_2_TRIALS = 20 * 50, 50
 
 
-def median_seconds(fn, repeats: int) -> float:
+def median_seconds(fn, repeats: int, clock=time.perf_counter) -> float:
+    """Median over ``repeats`` calls of fn, wall-clock (default) or process CPU time (time.process_time)."""
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return float(np.median(times))
 
 
@@ -63,6 +66,8 @@ def printhead() -> dict:
     b, a = butter(4, 0.1)
     out = {"n_samples": int(r.size),
            "compiled_s": median_seconds(lambda: fast.simulate(r, u, np.random.default_rng(1)), 200),
+           "compiled_cpu_s": median_seconds(lambda: fast.simulate(r, u, np.random.default_rng(1)), 200,
+                                            time.process_time),
            "run_trial_s": median_seconds(lambda: plant.run_trial(u), 200),
            "vm_s": median_seconds(lambda: vm.simulate(r, u, np.random.default_rng(1)), 20),
            "former_python_s": median_seconds(lambda: oracles.printhead_oracle(fast, r, u, np.random.default_rng(1)),
@@ -83,6 +88,7 @@ def ejet() -> dict:
     vm = ejet_truth.TruthSimulator(p, n, backend="vm")
     out = {"rk4_steps": (n - 1) * fast.substeps,
            "compiled_s": median_seconds(lambda: fast.simulate(V2), 9),
+           "compiled_cpu_s": median_seconds(lambda: fast.simulate(V2), 9, time.process_time),
            "vm_s": median_seconds(lambda: vm.simulate(V2), 3),
            "former_graph_s": median_seconds(lambda: oracles.ejet_oracle(fast, V2), 3)}
     out["ns_per_rk4_step"] = 1e9 * out["compiled_s"] / out["rk4_steps"]

@@ -211,7 +211,8 @@ def _load_compiled(step: ca.Function, loop_source: str) -> ctypes.CDLL:
     gen.add(step)
     source = gen.dump() + loop_source
     compiler = os.environ.get("CC") or "cc"
-    flags = ["-O2", "-fPIC", "-shared", "-ffp-contract=off"]   # no FMA contraction: the VM's rounding
+    flags = ["-O2", "-fPIC", "-shared", "-ffp-contract=off",    # no FMA contraction: the VM's rounding
+             "-fno-math-errno"]                                 # sqrt inline (IEEE results unchanged)
     digest = hashlib.sha256("\0".join([source, compiler, *flags]).encode()).hexdigest()[:16]
     cache = truth_cache_dir()
     lib = cache / f"{step.name()}-{digest}.so"

@@ -37,28 +37,33 @@ def field_equilibrium(p: EjetParams) -> float:
     return field_theoretical(p, p.h_eq, p.V_l)
 
 
-def field(p: EjetParams, h, V, c_dE):
-    """Adjusted field E = c_Eeq E_t,eq + c_dE (E_t - E_t,eq) (eq. 2.14-2.16) [V/m]."""
-    E_eq = field_equilibrium(p)
+def field(p: EjetParams, h, V, c_dE, E_eq=None):
+    """Adjusted field E = c_Eeq E_t,eq + c_dE (E_t - E_t,eq) (eq. 2.14-2.16) [V/m].
+
+    ``E_eq`` is E_t,eq [V/m] where the caller has it already (the truth step takes it as a parameter
+    instead of recomputing a log every step); None computes it from p.
+    """
+    E_eq = field_equilibrium(p) if E_eq is None else E_eq
     return p.c_Eeq * E_eq + c_dE * (field_theoretical(p, h, V) - E_eq)
 
 
-def pressures(p: EjetParams, h, Q, V, c_dE) -> dict:
-    """The four pressures at the nozzle outlet (eq. 2.7-2.10) [Pa]."""
+def pressures(p: EjetParams, h, Q, V, c_dE, E_eq=None) -> dict:
+    """The four pressures at the nozzle outlet (eq. 2.7-2.10) [Pa]; ``E_eq`` as in :func:`field`."""
     return {
         "gravity": p.rho * p.g * p.L,  # (2.7)
         "viscous": -p.viscous_resistance * Q,  # (2.8)
         "surface_tension": -2.0 * p.gamma / curvature_radius(p, h),  # (2.9) with (2.12): 4 gamma h / r_M^2
-        "electric": 0.5 * p.epsilon * field(p, h, V, c_dE) ** 2,  # (2.10)
+        "electric": 0.5 * p.epsilon * field(p, h, V, c_dE, E_eq) ** 2,  # (2.10)
     }
 
 
-def flow_acceleration(p: EjetParams, h, Q, V2, c_dE):
+def flow_acceleration(p: EjetParams, h, Q, V2, c_dE, E_eq=None):
     """dQ/dt of build-up (c_dE < 1) or relaxation (c_dE = 1), eq. 2.6 / 2.20 [m^3/s^2].
 
-    ``V2`` is the squared voltage V^2 [V^2] (the input of eq. 2.5 in these locations).
+    ``V2`` is the squared voltage V^2 [V^2] (the input of eq. 2.5 in these locations); ``E_eq`` as in
+    :func:`field`.
     """
-    P = pressures(p, h, Q, ca.sqrt(V2), c_dE)
+    P = pressures(p, h, Q, ca.sqrt(V2), c_dE, E_eq)
     return p.flow_inertance * (P["gravity"] + P["viscous"] + P["surface_tension"] + P["electric"])
 
 

@@ -70,9 +70,9 @@ class Trajectory:
         return float(self.volume[-1] + 0.5 * np.pi * self.meniscus_radius**2 * self.h[-1])
 
 
-def _rhs13(p: EjetParams, x, V2, c_dE):
+def _rhs13(p, x, V2, c_dE):
     Q = x[1]
-    return ca.vertcat(ph.meniscus_velocity(p, Q), ph.flow_acceleration(p, x[0], Q, V2, c_dE), 0)  # (2.20)
+    return ca.vertcat(ph.meniscus_velocity(p, Q), ph.flow_acceleration(p, x[0], Q, V2, c_dE, p.E_t_eq), 0)  # (2.20)
 
 
 def _rhs2(p: EjetParams, x, u2, u2_delayed):
@@ -87,16 +87,15 @@ def _rk4(f, x, dt):
     return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-# The parameters the step reads (fields and derived properties of EjetParams), passed as its input theta so
-# that one compiled step serves every parameter set (model errors, identification candidates).
+# The parameters the step reads (fields and derived properties of EjetParams, then E_t,eq of eq. 2.15), passed
+# as its input theta so that one compiled step serves every parameter set (model errors, identification).
 THETA_NAMES = ("h_N", "Q_f", "V_h", "c_dE", "h_star", "a_h0", "b_h", "a_Q0", "a_Q1", "b_Q", "meniscus_rate",
-               "flow_inertance", "viscous_resistance", "rho", "g", "L", "gamma", "r_M", "epsilon", "c_Eeq", "h_eq",
-               "V_l")
+               "flow_inertance", "viscous_resistance", "rho", "g", "L", "gamma", "r_M", "epsilon", "c_Eeq", "E_t_eq")
 
 
 def theta(p: EjetParams) -> np.ndarray:
     """The values of THETA_NAMES for the parameters p (SI units)."""
-    return np.array([float(getattr(p, name)) for name in THETA_NAMES])
+    return np.array([float(getattr(p, name)) for name in THETA_NAMES[:-1]] + [float(ph.field_equilibrium(p))])
 
 
 @functools.cache
@@ -126,7 +125,7 @@ def step_function(dt: float) -> ca.Function:
     enter = ca.logic_and(loc_n == 2, loc != 2)
     leave = ca.logic_and(loc_n == 3, in2)
     # reset (2.43): entering jetting loads dQdot = [0 1 0] f1(x-, u-); leaving zeroes it
-    qdot_f1 = ph.flow_acceleration(p, xm[0], xm[1], V2, c_dE)
+    qdot_f1 = ph.flow_acceleration(p, xm[0], xm[1], V2, c_dE, p.E_t_eq)
     x_enter = ca.vertcat(xm[0] - p.h_N, xm[1] - p.Q_f, xm[2] + qdot_f1)
     x_leave = ca.vertcat(xm[0] + p.h_N, xm[1] + p.Q_f, xm[2] - xm[2])
     x_n = ca.if_else(enter, x_enter, ca.if_else(leave, x_leave, xm))

@@ -113,6 +113,56 @@ def test_cut_short_bag_readable_up_to_last_complete_chunk(tmp_path):
     assert [m.trial for *_, m in read_with_mcap(tmp_path / "b")] == list(range(9))
 
 
+def scripted_writes(w, messages) -> None:
+    """The same calls on mcap's Writer and on the bag's writer: two channels, a flush mid-way."""
+    w.start(profile="ros2", library="ilc_nodes.bag")
+    sid = w.register_schema(name="ilc_msgs/msg/Trial", encoding="ros2msg", data=b"int64 trial")
+    w.register_channel(topic="/a/trial", message_encoding="cdr", schema_id=sid, metadata={"offered_qos_profiles": "x"})
+    w.register_channel(topic="/b/trial", message_encoding="cdr", schema_id=sid, metadata={})
+    for i, (cid, t, data) in enumerate(messages):
+        w.add_message(channel_id=cid, log_time=t, data=data, publish_time=t + 1, sequence=i)
+        if i == 7:
+            w.flush()
+    w.finish()
+
+
+def random_messages(count=25, seed=1):
+    rng = np.random.default_rng(seed)  # sizes 0..300 kB, times out of order, two channels
+    return [(1 + k % 2, 10**9 * (10 - k % 3) + k, rng.bytes(int(rng.integers(0, 300_000)))) for k in range(count)]
+
+
+def test_writer_is_byte_identical_to_mcap_library_uncompressed(tmp_path):
+    import io
+
+    from mcap.writer import CompressionType, Writer
+
+    messages = random_messages()
+    ref = io.BytesIO()
+    scripted_writes(Writer(ref, chunk_size=500_000, compression=CompressionType.NONE), messages)
+    fh = bagmod._File(tmp_path / "mine.mcap")
+    scripted_writes(bagmod._McapWriter(fh, 500_000, "none"), messages)
+    fh.close()
+    assert (tmp_path / "mine.mcap").read_bytes() == ref.getvalue()
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4"])
+def test_compressed_writer_read_back_by_mcap_library(tmp_path, compression):
+    messages = random_messages()
+    fh = bagmod._File(tmp_path / "c.mcap")
+    scripted_writes(bagmod._McapWriter(fh, 500_000, compression), messages)
+    fh.close()
+    with open(tmp_path / "c.mcap", "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        got = [(ch.id, m.log_time, m.publish_time, m.sequence, m.data)
+               for _, ch, m in reader.iter_messages(log_time_order=False)]
+    assert got == [(c, t, t + 1, i, d) for i, (c, t, d) in enumerate(messages)]
+    assert summary.statistics.message_count == 25 and summary.statistics.channel_message_counts == {1: 13, 2: 12}
+    assert {ci.compression for ci in summary.chunk_indexes} == {compression}
+    assert sum(ci.compressed_size for ci in summary.chunk_indexes) < sum(len(d) for *_, d in messages) * 1.01
+    assert bagmod.read_bag(tmp_path / "c.mcap").complete  # CRCs of every chunk checked
+
+
 # --- the logger process -------------------------------------------------------------------------
 @pytest.fixture
 def graph(procs, tmp_path):

@@ -26,44 +26,41 @@ import os
 import pathlib
 import re
 import struct
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-import mcap.writer
 import yaml
 import zstandard
+from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
-from mcap.records import Channel, Chunk, Message, Schema
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    MessageIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 from mcap.stream_reader import StreamReader, breakup_chunk
-from mcap.writer import CompressionType, Writer
 
 SEPARATOR = "=" * 80
 BUILTIN_TYPES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
                  "uint32", "int64", "uint64", "string", "wstring"}
 MCAP_MAGIC = b"\x89MCAP0\r\n"  # MCAP spec: the first (and last) 8 bytes of a file
-COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
-
-
-class _ChunkZstd:
-    """What mcap.writer calls as ``zstandard.compress(chunk)``, at a faster setting.
-
-    mcap 1.6 compresses every chunk with zstd's default level 3 (about 85 MB/s here), too slow
-    for a logger of 100 000-sample trials. Level 1 with a 4 MiB window and long-distance
-    matching (the reference and input repeat from trial to trial) compresses Trial data as
-    well (ratio 0.39 vs 0.40) at about twice the speed. Standard zstd frames: every reader
-    decodes them. Everything else is zstandard's.
-    """
-
-    PARAMS = zstandard.ZstdCompressionParameters.from_level(1, window_log=22, enable_ldm=True)
-
-    def compress(self, data: bytes) -> bytes:
-        return zstandard.ZstdCompressor(compression_params=self.PARAMS).compress(data)
-
-    def __getattr__(self, name):
-        return getattr(zstandard, name)
-
-
-mcap.writer.zstandard = _ChunkZstd()
+COMPRESSION = ("zstd", "lz4", "none")
+# zstd level 1, 4 MiB window, long-distance matching: the reference and input repeat from trial
+# to trial, so Trial data compresses as well as at the library's level 3 (ratio 0.48 vs 0.48 on
+# 100 000-sample trials with noisy outputs) at about twice the speed. Standard zstd frames.
+ZSTD_PARAMS = zstandard.ZstdCompressionParameters.from_level(1, window_log=22, enable_ldm=True)
+_MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length, channel, sequence, log, publish
+_CHUNK_HEADER = struct.Struct("<BQQQQI")  # MCAP Chunk record: opcode, length, start, end, uncompressed size, crc
 
 
 # --- message definitions ----------------------------------------------------------------------
@@ -149,11 +146,19 @@ class _File:
         self.position = 0
 
     def write(self, data) -> int:
-        view = memoryview(data).cast("B")
-        while view:
-            view = view[os.write(self.fd, view):]
-        self.position += len(data)
-        return len(data)
+        return self.writev([data])
+
+    def writev(self, pieces: list) -> int:
+        views = [memoryview(p).cast("B") for p in pieces if len(p)]
+        total = sum(map(len, views))
+        while views:
+            n = os.writev(self.fd, views[:1024])  # IOV_MAX
+            while views and n >= len(views[0]):
+                n -= len(views.pop(0))
+            if n:
+                views[0] = views[0][n:]
+        self.position += total
+        return total
 
     def tell(self) -> int:
         return self.position
@@ -176,6 +181,155 @@ class _File:
                 pass
 
 
+class _Compressor:
+    """One chunk's records (a list of byte strings) -> compressed pieces, in one streaming pass."""
+
+    def __init__(self, compression: str):
+        self.name = "" if compression == "none" else compression
+        if compression == "zstd":
+            self._zstd = zstandard.ZstdCompressor(compression_params=ZSTD_PARAMS)
+        elif compression == "lz4":
+            import lz4.frame
+
+            self._lz4 = lz4.frame
+
+    def compress(self, pieces: list, size: int) -> list:
+        if self.name == "zstd":
+            obj = self._zstd.compressobj(size=size)
+            return [obj.compress(p) for p in pieces] + [obj.flush()]
+        if self.name == "lz4":
+            ctx = self._lz4.LZ4FrameCompressor()
+            return [ctx.begin(size)] + [ctx.compress(p) for p in pieces] + [ctx.flush()]
+        return pieces
+
+
+class _McapWriter:
+    """MCAP writer with the record layout of ``mcap.writer.Writer`` (mcap 1.x, default options:
+    chunked, every index, statistics, summary offsets, repeated schemas and channels), made for
+    messages of megabytes: a chunk is the list of the messages' own bytes (never copied into a
+    buffer), compressed in one streaming pass and written with one ``writev``. Small records are
+    serialised by ``mcap.records`` itself. With compression "none" the file is byte-identical to
+    mcap's (tests/test_bag.py checks it).
+    """
+
+    def __init__(self, fh: _File, chunk_size: int, compression: str):
+        self._fh, self._chunk_size = fh, chunk_size
+        self._compressor = _Compressor(compression)
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._stats = Statistics(attachment_count=0, channel_count=0, channel_message_counts={}, chunk_count=0,
+                                 message_count=0, message_end_time=0, message_start_time=0, metadata_count=0,
+                                 schema_count=0)
+        self._new_chunk()
+
+    def _new_chunk(self) -> None:
+        self._pieces: list = []
+        self._size = 0
+        self._messages = 0
+        self._start = self._end = 0
+        self._indexes: dict[int, MessageIndex] = {}
+
+    @staticmethod
+    def _record(record) -> bytes:
+        builder = RecordBuilder()
+        record.write(builder)
+        return builder.end()
+
+    def _append(self, data) -> None:
+        self._pieces.append(data)
+        self._size += len(data)
+
+    def start(self, profile: str, library: str) -> None:
+        self._fh.write(MCAP_MAGIC + self._record(Header(profile=profile, library=library)))
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
+        self._schemas.append(schema)
+        self._stats.schema_count += 1
+        self._append(self._record(schema))
+        self._flush_if_full()
+        return schema.id
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int, metadata: dict) -> int:
+        channel = Channel(id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
+                          schema_id=schema_id, metadata=metadata)
+        self._channels.append(channel)
+        self._stats.channel_count += 1
+        self._append(self._record(channel))
+        self._flush_if_full()
+        return channel.id
+
+    def _flush_if_full(self) -> None:
+        if self._size > self._chunk_size:
+            self.flush()
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int) -> None:
+        st = self._stats
+        st.message_start_time = log_time if st.message_count == 0 else min(log_time, st.message_start_time)
+        st.message_end_time = max(log_time, st.message_end_time)
+        st.channel_message_counts[channel_id] = st.channel_message_counts.get(channel_id, 0) + 1
+        st.message_count += 1
+        self._start = log_time if self._messages == 0 else min(self._start, log_time)
+        self._end = max(self._end, log_time)
+        index = self._indexes.setdefault(channel_id, MessageIndex(channel_id=channel_id, records=[]))
+        index.records.append((log_time, self._size))
+        self._messages += 1
+        self._append(_MESSAGE_HEADER.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence, log_time,
+                                          publish_time))
+        self._append(data)
+        self._flush_if_full()
+
+    def flush(self) -> None:
+        """Write the open chunk (if it holds a message) and its message indexes."""
+        if self._messages == 0:
+            return
+        self._stats.chunk_count += 1
+        crc = 0
+        for piece in self._pieces:
+            crc = zlib.crc32(piece, crc)
+        body = self._compressor.compress(self._pieces, self._size)
+        body_size = sum(map(len, body))
+        name = self._compressor.name.encode()
+        head = _CHUNK_HEADER.pack(Opcode.CHUNK, 8 + 8 + 8 + 4 + 4 + len(name) + 8 + body_size, self._start,
+                                  self._end, self._size, crc) + struct.pack("<I", len(name)) + name \
+            + struct.pack("<Q", body_size)
+        chunk_start = self._fh.tell()
+        index_start = chunk_start + len(head) + body_size
+        offsets, indexes = {}, b""
+        for cid, index in self._indexes.items():
+            offsets[cid] = index_start + len(indexes)
+            indexes += self._record(index)
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=self._start, message_end_time=self._end, chunk_start_offset=chunk_start,
+            chunk_length=len(head) + body_size, message_index_offsets=offsets, message_index_length=len(indexes),
+            compression=self._compressor.name, compressed_size=body_size, uncompressed_size=self._size))
+        self._fh.writev([head, *body, indexes])
+        self._new_chunk()
+
+    def finish(self) -> None:
+        """The last chunk, DataEnd, the summary (schemas, channels, statistics, chunk indexes, the
+        empty attachment and metadata index groups), summary offsets, footer, magic."""
+        self.flush()
+        self._fh.write(self._record(DataEnd(data_section_crc=0)))
+        summary_start = self._fh.tell()
+        groups = [(Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
+                  (Opcode.STATISTICS, [self._stats]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
+                  (Opcode.ATTACHMENT_INDEX, []), (Opcode.METADATA_INDEX, [])]
+        summary, offsets = b"", []
+        for opcode, records in groups:
+            data = b"".join(self._record(r) for r in records)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + len(summary),
+                                         group_length=len(data)))
+            summary += data
+        offset_start = summary_start + len(summary)
+        summary += b"".join(self._record(o) for o in offsets)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, offset_start),
+                         zlib.crc32(summary))
+        footer = Footer(summary_start=summary_start, summary_offset_start=offset_start, summary_crc=crc)
+        self._fh.write(summary + self._record(footer) + MCAP_MAGIC)
+
+
 class BagWriter:
     """Writes raw CDR messages to a rosbag2-compatible MCAP bag directory."""
 
@@ -190,7 +344,7 @@ class BagWriter:
         self.file_name = f"{self.directory.name}_0.mcap"
         self.path = self.directory / self.file_name
         self._fh = _File(self.path)
-        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=COMPRESSION[compression])
+        self._writer = _McapWriter(self._fh, chunk_size, compression)
         self._writer.start(profile="ros2", library="ilc_nodes.bag")
         self._schemas: dict[str, int] = {}
         self.topics: dict[str, dict] = {}  # topic -> {"id", "type", "qos", "count"}
@@ -438,8 +592,11 @@ def reindex(path, compression: str = "zstd") -> ReadResult:
     directory = src.parent
     result = read_bag(src)
     tmp = src.with_name(src.name + ".reindex")
-    with open(tmp, "wb") as fh:
-        w = Writer(fh, compression=COMPRESSION[compression])
+    if compression not in COMPRESSION:
+        raise ValueError(f"compression must be one of {', '.join(COMPRESSION)}, got {compression!r}")
+    fh = _File(tmp)
+    try:
+        w = _McapWriter(fh, 4 << 20, compression)
         w.start(profile="ros2", library="ilc_nodes.bag reindex")
         sids, cids, counts = {}, {}, {}
         for mtype, text in result.schemas.items():
@@ -453,8 +610,9 @@ def reindex(path, compression: str = "zstd") -> ReadResult:
                           sequence=counts[m.topic])
             counts[m.topic] += 1
         w.finish()
-        fh.flush()
         os.fsync(fh.fileno())
+    finally:
+        fh.close()
     os.replace(tmp, src)
     if not (pathlib.Path(path).is_dir() or (directory / "metadata.yaml").is_file()):
         return result

@@ -36,7 +36,10 @@ START = 3.0              # X0 = Z0 = START * I for the scaled design problems
 # The PSD blocks' Schur matrices are formed in two threads (a pool per solve) with single-threaded BLAS:
 # on 2 cores this is faster than one thread with two BLAS threads (the products are memory-bound batches).
 THREADS = 2
-REGULARISATION = 1e-13   # relative diagonal shift of M for the Cholesky factor (refinement undoes it)
+REGULARISATION = 1e-13   # diagonal of each factored block scaled by 1 + this (refinement undoes it); relative to
+                         # each entry, not to the largest one: the variables' scales differ by decades
+REFINE_STEPS = 8         # iterative refinement of the Schur solve: at most this many steps,
+REFINE_GAIN = 2.0        # and only while each one reduces the residual by this factor
 
 
 @dataclass
@@ -149,18 +152,17 @@ class _SchurSystem:
             self.E[(pos, pos) if isinstance(pos, slice) else np.ix_(pos, pos)] += Mk[p:, p:]
         for target, flat, r, coef in self.lp_targets:
             np.add.at(target.reshape(-1), flat, coef * lp_weights[r])
-        shift = regularisation * max(np.max(np.diag(P), initial=0.0) for P in [self.E, *self.D])
 
         def eliminate(DB):
             D, B = DB
-            L = sla.cholesky(D + shift * np.eye(D.shape[0]), lower=True, check_finite=False)
+            L = sla.cholesky(D + np.diag(regularisation * np.diag(D)), lower=True, check_finite=False)
             F = sla.solve_triangular(L, B, lower=True, check_finite=False)
             return L, F, F.T @ F
 
         parts = list(self._map(eliminate, zip(self.D, self.B)))
         self.L, self.F = [p[0] for p in parts], [p[1] for p in parts]
         S = self.E - sum((p[2] for p in parts), np.zeros_like(self.E))
-        S[np.diag_indices_from(S)] += shift
+        S[np.diag_indices_from(S)] *= 1.0 + regularisation
         self.L_S = sla.cholesky(S, lower=True, check_finite=False)
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
@@ -184,10 +186,23 @@ class _SchurSystem:
         return x
 
     def solve(self, r: np.ndarray) -> np.ndarray:
-        """M^-1 r: the regularised factor, then iterative refinement against M itself."""
+        """M^-1 r: the regularised factor, then iterative refinement against M itself while it gains at least
+        a factor REFINE_GAIN per step (at most REFINE_STEPS; near the optimum M reaches condition ~1e14, and two
+        fixed steps left errors that accumulated in the dual residual until the method stalled)."""
         x = self._solve_factor(r)
-        for _ in range(2):
-            x += self._solve_factor(r - self.matvec(x))
+        res = r - self.matvec(x)
+        norm, floor = np.linalg.norm(res), 1e-15 * np.linalg.norm(r)
+        for _ in range(REFINE_STEPS):
+            if norm <= floor:
+                break
+            trial = x + self._solve_factor(res)
+            res_trial = r - self.matvec(trial)
+            norm_trial = np.linalg.norm(res_trial)
+            if norm_trial < norm:
+                x, res = trial, res_trial
+            if norm_trial > norm / REFINE_GAIN:
+                break
+            norm = norm_trial
         return x
 
 

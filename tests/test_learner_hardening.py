@@ -283,8 +283,9 @@ def test_real_learner_index_rule_messages_and_one_line_per_trial(graph, monitor)
             lag_trial(-1, stamp=(3, 1)),                   # negative: refused
             lag_trial(1, sample_time=0.5, stamp=(4, 0)),   # other sample time
             lag_trial(1, sample_time=math.nan, stamp=(4, 1)),
-            lag_trial(1, n=2_000_000, stamp=(4, 2)),       # 16 MB per array: refused by its length
+            lag_trial(1, n=2_000_000, stamp=(4, 2)),       # 48 MB: refused by its serialised size, unread
             lag_trial(1, plant="p" * 1_000_000, stamp=(4, 3)),
+            lag_trial(1, plant="p" * 300, stamp=(4, 3)),   # small enough to be read, too long a name
             lag_trial(1, output=huge, stamp=(4, 4)),       # 1e150: implausible
             lag_trial(1, stamp=(5, 0)),                    # learnt
             lag_trial(0, stamp=(1, 0)),                    # an exact copy of trial 0: already processed
@@ -293,6 +294,7 @@ def test_real_learner_index_rule_messages_and_one_line_per_trial(graph, monitor)
         pub.publish(m)
     monitor.wait_for(lambda: len(feedforwards(monitor)) == 4, 30, "three feedforwards after the initial one")
     monitor.wait_for(lambda: "following the plant's numbering" in log.read_text(), 10, "restart warning")
+    monitor.wait_for(lambda: len(monitor.messages("/lag/learning_status")) == 3, 10, "three statuses")
     assert [f.trial for f in feedforwards(monitor)] == [0, 1, 2, 1]
     for f in feedforwards(monitor):
         u = np.frombuffer(f.input)
@@ -304,8 +306,9 @@ def test_real_learner_index_rule_messages_and_one_line_per_trial(graph, monitor)
                    "trial -1 rejected: trial index -1 is outside",
                    "sample time 0.5 s differs from the learner's 0.001 s",
                    "sample time nan s is not a finite positive number",
-                   "reference has 2000000 samples, expected 200",
-                   "plant name has 1000000 characters (at most 256)",
+                   "trial message rejected unread: 48000",
+                   "bytes, a Trial of N=200 takes at most 6376",
+                   "plant name has 300 characters (at most 256)",
                    "not a plausible measurement",
                    "trial 0 already processed (next expected 2)",
                    "trial 0 is behind the expected 2"):

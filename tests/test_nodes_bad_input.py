@@ -132,4 +132,5 @@ def test_pulse_server_answers_garbage_with_reasons(procs, monitor, tmp_path):
         assert resp.success is False and reason in resp.message, (reason, resp.message)
         assert list(resp.waveform) == []
     assert server.poll() is None
-    assert (tmp_path / "pulse_server.log").read_text().count("rejected") == len(cases)
+    lines = (tmp_path / "pulse_server.log").read_text().splitlines()
+    assert sum("rejected" in x or "refused" in x for x in lines) == len(cases)  # one logged reason per request

@@ -27,9 +27,10 @@ import threading
 import rclpy
 from ilc_topics.parameters import Param, ParameterError, declare, init_or_exit
 from ilc_topics.qos import FEEDFORWARD_QOS, STATUS_QOS, TRIAL_QOS
-from ilc_topics.validation import from_field, to_array
+from ilc_topics.validation import from_field, to_array, trial_bytes_bound
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from ilc_core.supervisor import STATE_NAMES, Supervisor
 from ilc_nodes.learning import DEFAULT_MAX_TRIAL_JUMP, TRIAL_LIMIT, LearnerCore, load_problem
@@ -76,7 +77,7 @@ class LearnerNode(Node):
 
         from ilc_msgs.msg import Feedforward, LearningStatus, Trial
 
-        self._Feedforward, self._Status = Feedforward, LearningStatus
+        self._Feedforward, self._Status, self._Trial = Feedforward, LearningStatus, Trial
         v = declare(self, PARAMETERS)
         supervisor = Supervisor(patience=v["guard_patience"], growth_tolerance=v["guard_growth"],
                                 converge_tolerance=v["converge_tolerance"], enabled=v["divergence_guard"])
@@ -87,7 +88,10 @@ class LearnerNode(Node):
         self._lock = threading.Lock()
         self.ff_pub = self.create_publisher(Feedforward, "feedforward", FEEDFORWARD_QOS)
         self.status_pub = self.create_publisher(LearningStatus, "learning_status", STATUS_QOS)
-        self.create_subscription(Trial, "trial", self._on_trial, TRIAL_QOS)
+        # raw: a Trial is judged by its serialised size before it is deserialised (a 240 MB message is refused
+        # without the copies deserialisation makes)
+        self._max_trial_bytes = trial_bytes_bound(self.core.reference.size)
+        self.create_subscription(Trial, "trial", self._on_trial, TRIAL_QOS, raw=True)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/hold", self._on_hold)
         c = self.core
@@ -108,7 +112,12 @@ class LearnerNode(Node):
         self.ff_pub.publish(msg)
 
     # --- callbacks: wiring only ---------------------------------------------------------------
-    def _on_trial(self, msg) -> None:
+    def _on_trial(self, data: bytes) -> None:
+        if len(data) > self._max_trial_bytes:
+            self.get_logger().error(f"trial message rejected unread: {len(data)} bytes, a Trial of N="
+                                    f"{self.core.reference.size} takes at most {self._max_trial_bytes}")
+            return
+        msg = deserialize_message(data, self._Trial)
         with self._lock:
             out = self._process(msg)
             if not out.accepted:

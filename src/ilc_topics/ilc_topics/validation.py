@@ -83,6 +83,12 @@ def trial_header_problem(plant: str, n: int, sample_time: float, msg_plant: str,
     return None
 
 
+def trial_bytes_bound(n: int) -> int:
+    """Most bytes a serialised (CDR) Trial of N = ``n`` samples may take: three float64[n] arrays, names of
+    at most MAX_NAME_CHARS characters and 1 KiB for the scalars, the header and alignment."""
+    return 3 * (8 * n + 8) + 2 * (MAX_NAME_CHARS + 8) + 1024
+
+
 def output_magnitude_problem(reference: np.ndarray, y: np.ndarray,
                              factor: float = PLAUSIBLE_OUTPUT_FACTOR) -> str | None:
     """Why the output ``y`` is not a plausible measurement of a trial tracking ``reference``:

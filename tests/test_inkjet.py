@@ -128,7 +128,7 @@ def test_setup_law_options_refused_by_name():
 
     setup = get_setup("inkjet")
     ref = setup.default_reference()
-    with pytest.raises(LawError, match="unknown inkjet norm-optimal option"):
+    with pytest.raises(LawError, match=r"unknown option\(s\) gain for law 'norm-optimal' on plant 'inkjet'"):
         setup.make_law("norm-optimal", ref, {"gain": 3})
     with pytest.raises(LawError, match="'weight_change' must be a number"):
         setup.make_law("norm-optimal", ref, {"weight_change": "abc"})

@@ -58,7 +58,7 @@ def test_cli_experiment_json():
 
 
 def test_unknown_option_is_refused_by_name():
-    with pytest.raises(LawError, match=r"unknown lti-nmp option.*'gamma_0'"):
+    with pytest.raises(LawError, match=r"unknown option\(s\) gamma_0 for law 'prior-art' on plant 'lti-nmp'"):
         SETUP.make_law("prior-art", REF, {"gamma_0": -1.0})
     for bad in (float("nan"), -1.0):
         with pytest.raises(ValueError, match="model error"):

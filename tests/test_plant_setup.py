@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ilc_core.law import LawError
-from ilc_core.problem import check_options, number_option
+from ilc_core.problem import number_option
 from ilc_core.reference import load_reference
 from sim_plants.registry import get_setup
 
@@ -48,7 +48,3 @@ def test_a_setup_refuses_a_non_numeric_option_by_name():
         setup.make_law("prior-art", setup.default_reference(), {"gamma1": "fast"})
 
 
-def test_check_options_names_unknown_keys_and_the_known_ones():
-    check_options("msd", {"gamma": 1.0}, {"gamma", "solver"})
-    with pytest.raises(LawError, match=r"unknown msd option\(s\) \['gama'\]; known: \['gamma', 'solver'\]"):
-        check_options("msd", {"gama": 1.0}, {"gamma", "solver"})

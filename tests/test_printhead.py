@@ -139,7 +139,7 @@ def test_bad_input_is_refused_without_nan():
     assert law.trial == 0
     with pytest.raises(LawError, match="samples"):
         law.update(np.zeros(10), np.zeros(10))
-    with pytest.raises(LawError, match="unknown printhead option"):
+    with pytest.raises(LawError, match=r"unknown option\(s\) gamme for law 'ililc' on plant 'printhead'"):
         setup.make_law("ililc", r, {"gamme": 3})
     with pytest.raises(LawError, match="not available"):
         setup.make_law("prior-art", r)

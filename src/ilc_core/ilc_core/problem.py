@@ -27,6 +27,9 @@ class ControlProblem(ABC):
     sample_time: float = 1.0
     input_limits: tuple[float, float] = (-math.inf, math.inf)
     units: dict = {"input": "", "output": ""}
+    # law -> {option: what it sets, its unit and default}: `ilc laws PLANT` lists them, and
+    # check_law refuses any other option for that law.
+    law_options: dict[str, dict[str, str]] = {}
 
     def reference(self, path=None) -> np.ndarray:
         """The trial reference r (length N); from a .csv/.npy file when ``path`` is given."""
@@ -42,17 +45,17 @@ class ControlProblem(ABC):
     def make_law(self, law: str, reference: np.ndarray, options: dict | None = None) -> Law:
         """A learning law built on this plant's control model."""
 
-    def check_law(self, law: str) -> None:
+    def check_law(self, law: str, options: dict | None = None) -> None:
+        """LawError unless ``law`` is one of this plant's laws and takes every key of ``options``."""
         if law not in self.laws:
             raise LawError(f"law {law!r} is not available for plant {self.name!r}; "
                            f"choose one of {', '.join(self.laws)}")
-
-
-def check_options(what: str, options: dict, known) -> None:
-    """LawError naming the option keys of ``options`` that are not in ``known`` (``what``: plant [law])."""
-    unknown = set(options) - set(known)
-    if unknown:
-        raise LawError(f"unknown {what} option(s) {sorted(unknown)}; known: {sorted(known)}")
+        known = self.law_options.get(law, {})
+        unknown = sorted(set(options or {}) - set(known))
+        if unknown:
+            takes = ", ".join(sorted(known)) if known else "no options"
+            raise LawError(f"unknown option(s) {', '.join(unknown)} for law {law!r} on plant {self.name!r}; "
+                           f"{law} takes: {takes}")
 
 
 def number_option(options: dict, key: str, default, pop: bool = False) -> float:

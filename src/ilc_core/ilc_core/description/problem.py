@@ -30,6 +30,7 @@ class DescribedProblem(ControlProblem):
         applicability = applicable_laws(description.model, description.reference.size)
         self.not_applicable = dict(applicability.reasons)
         self.laws = tuple(law for law in LAW_OPTIONS if law in applicability.applicable)
+        self.law_options = {law: LAW_OPTIONS[law] for law in self.laws}
         self.default_law = DEFAULT_LAW if DEFAULT_LAW in self.laws else self.laws[-1]
 
     @classmethod
@@ -39,13 +40,13 @@ class DescribedProblem(ControlProblem):
     def default_reference(self) -> np.ndarray:
         return self.description.reference.copy()
 
-    def check_law(self, law: str) -> None:
+    def check_law(self, law: str, options: dict | None = None) -> None:
         if law in self.not_applicable:
             raise LawError(f"law {law!r} does not apply to {self.description.path}: {self.not_applicable[law]}")
-        super().check_law(law)
+        super().check_law(law, options)
 
     def make_law(self, law: str, reference, options: dict | None = None) -> Law:
-        self.check_law(law)
+        self.check_law(law, options)
         d = self.description
         return build_law(d.model, np.asarray(reference, dtype=np.float64), law, options, d.input_limits,
                          d.rate_limit)

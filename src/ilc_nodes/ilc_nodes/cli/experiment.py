@@ -28,7 +28,8 @@ def register(sub):
                    help="relative model error of the truth plant against the control model "
                         "(default: the plant's documented value)")
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                   help="law option, value parsed as JSON when possible (repeatable)")
+                   help="law option, value parsed as JSON when possible (repeatable); `ilc laws PLANT` lists the "
+                        "options of each law, any other is refused")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (with several laws: {\"runs\": [one object per law]})")
     p.add_argument("--plot", metavar="FILE.png", help="write a PNG of NRMSE per trial (every law overlaid)")

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import shlex
-import sys
 
 from ilc_nodes.cli.common import CommandError, emit
 
@@ -100,16 +98,6 @@ def _load(func, *a):
         raise CommandError(str(exc)) from exc
 
 
-def _print(obj, as_json, table) -> None:
-    """emit(), ending quietly when the reader of stdout has gone (`ilc log info BAG | head -1`)."""
-    try:
-        emit(obj, as_json, table)
-        sys.stdout.flush()
-    except BrokenPipeError:
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the interpreter's last flush too
-        raise SystemExit(141) from None  # 128 + SIGPIPE, what a shell reports for `cat` in that place
-
-
 def repair_command(path) -> str:
     return f"./ilc log reindex {shlex.quote(str(path))}"
 
@@ -119,14 +107,14 @@ def run_info(args):
 
     obj = _load(logview.info, args.path)
     obj["repair"] = None if obj["complete"] else repair_command(args.path)
-    _print(obj, args.json, _table_info)
+    emit(obj, args.json, _table_info)
 
 
 def run_export(args):
     from ilc_nodes import logview
 
     files = _load(logview.export_csv, args.path, args.csv)
-    _print({"files": files}, args.json, lambda o: "\n".join(o["files"]))
+    emit({"files": files}, args.json, lambda o: "\n".join(o["files"]))
 
 
 def run_plot(args):
@@ -137,7 +125,7 @@ def run_plot(args):
     except ValueError as exc:
         raise CommandError(f"--trials needs comma-separated integers: {exc}") from exc
     out = _load(logview.plot, args.path, args.output, trials, args.topic)
-    _print({"png": out}, args.json, lambda o: f"wrote {o['png']}")
+    emit({"png": out}, args.json, lambda o: f"wrote {o['png']}")
 
 
 def run_replay(args):
@@ -161,7 +149,7 @@ def run_reindex(args):
     meta = file.parent / "metadata.yaml"
     obj = {"path": str(file), "metadata": str(meta) if meta.is_file() else None, "was_complete": result.complete,
            "truncated_reason": result.error, "message_count": len(result.messages), "topics": counts}
-    _print(obj, args.json, _table_reindex)
+    emit(obj, args.json, _table_reindex)
 
 
 def _table_reindex(obj):

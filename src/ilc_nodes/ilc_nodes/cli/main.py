@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import sys
 
-from ilc_nodes.cli import demo, experiment, identify, learner, log, model, monitor, run
+from ilc_nodes.cli import demo, experiment, identify, laws, learner, log, model, monitor, run
 from ilc_nodes.cli.common import CommandError, not_built
 
 DESCRIPTION = """\
@@ -15,6 +16,7 @@ ilc-ros command line: offline experiments, pulse design, the ROS demo graph, nod
 commands:
   experiment PLANT --law LAW --trials K   offline run of a plant's truth model with a law
   experiment --model-file FILE.yaml ...   the same for a plant description file (docs/your_machine.md)
+  laws PLANT | --model-file FILE.yaml     the laws of a plant and the options each one takes
   model check FILE.yaml                   poles, zeros, relative degree, applicable laws, Bode plot
   identify SOURCE -o model.yaml           a model from recorded trials (bag or CSV of u,y)
   pulse design|request|sweep              robust actuation pulses for the inkjet channel
@@ -31,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     experiment.register(sub)
+    laws.register(sub)
     model.register(sub)
     if importlib.util.find_spec("ilc_nodes.cli.pulse") is not None:
         from ilc_nodes.cli import pulse
@@ -60,6 +63,10 @@ def main(argv=None) -> int:
     args.extra = extra
     try:
         args.func(args)
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader of stdout has gone (`ilc log info BAG | head -1`): end quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the interpreter's last flush too
+        return 141  # 128 + SIGPIPE, what a shell reports for `cat` in that place
     except CommandError as exc:
         print(f"ilc: {exc}", file=sys.stderr)
         return 2

@@ -17,13 +17,15 @@ from ilc_core.laws.newton import NewtonLaw
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear import CasadiLiftedModel
-from ilc_core.problem import check_options, number_option
+from ilc_core.problem import number_option
 from sim_plants.cart_pendulum import model as cp
 from sim_plants.msd.perturb import relative_error
 from sim_plants.plant import Plant, PlantSetup
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
-OPTIONS = {"m_final", "gamma"}  # --option KEY=VALUE accepted by make_law
+_M_FINAL = {"m_final": f"Picard iterations of the stable inverse (Procedure 4.1) [-]; default {PARAMS['m_final']}"}
+LAW_OPTIONS = {"ililc": _M_FINAL, "stable-inversion": _M_FINAL, "newton": {}, "feedback": {},  # per law
+               "gradient": {"gamma": f"gradient ILC step (Sec. 4.4.3) [-]; default {PARAMS['gradient_gamma']}"}}
 TS, G = float(PARAMS["sample_time"]), float(PARAMS["gravity"])
 NOMINAL = cp.CartPendulumParams.from_dict(PARAMS["control_model"])
 
@@ -59,6 +61,7 @@ class CartPendulumPlant(Plant):
 class CartPendulumSetup(PlantSetup):
     name = "cart-pendulum"
     laws = ("ililc", "gradient", "newton", "stable-inversion", "feedback")
+    law_options = LAW_OPTIONS
     default_law = "ililc"
     sample_time = TS
 
@@ -94,9 +97,8 @@ class CartPendulumSetup(PlantSetup):
                           "35.26 deg where the relative degree is lost")
 
     def make_law(self, law, reference, options=None) -> Law:
-        self.check_law(law)
+        self.check_law(law, options)
         options = options or {}
-        check_options("cart-pendulum", options, OPTIONS)
         if law == "feedback":
             return NoLearningLaw(reference)
         if law in ("ililc", "stable-inversion"):

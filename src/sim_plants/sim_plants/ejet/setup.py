@@ -113,6 +113,11 @@ class EjetNoLearningLaw(_StartFromPulse, NoLearningLaw):
 class EjetSetup(PlantSetup):
     name = "ejet"
     laws = ("newton", "ililc", "gradient", "none")
+    law_options = {"none": {},
+                   "newton": {"step": f"step length alpha of damped Newton ILC [-]; default {LEARN['newton_step']}"},
+                   "ililc": {"step": f"step length of ILILC [-]; default {LEARN['ililc_step']}"},
+                   "gradient": {"gamma": "step size [(input unit / output unit)^2]; default "
+                                         f"{LEARN['gradient_step']} / ||J(u_0)||_2^2"}}
     default_law = "newton"
     sample_time = SIM["sample_time"]
 
@@ -130,7 +135,7 @@ class EjetSetup(PlantSetup):
         return EjetPlant(truth_parameters(self.params, e), np.asarray(reference).size, seed)
 
     def make_law(self, law, reference, options=None) -> Law:
-        self.check_law(law)
+        self.check_law(law, options)
         options = dict(options or {})
         reference = np.asarray(reference, dtype=np.float64)
         model = EjetControlModel(self.params, SIM["sample_time"], reference.size)
@@ -148,8 +153,6 @@ class EjetSetup(PlantSetup):
             sigma = np.linalg.norm(lifted.jacobian(lifted.lifting.input(u0)), 2)
             gamma = number_option(options, "gamma", LEARN["gradient_step"] / sigma**2, pop=True)
             learner = EjetGradientLaw(reference, lifted, gamma=gamma)
-        if options:
-            raise LawError(f"unknown option(s) for law {law!r} on ejet: {', '.join(sorted(options))}")
         learner.u0 = u0
         return learner
 

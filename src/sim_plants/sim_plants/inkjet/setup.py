@@ -21,7 +21,7 @@ from ilc_core.law import Law
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.norm_optimal import NormOptimalLaw
 from ilc_core.lifted.model import LiftedLTI
-from ilc_core.problem import check_options, number_option
+from ilc_core.problem import number_option
 from sim_plants.inkjet.channel import PARAMS, SAMPLE_TIME, transfer_function, vertices
 from sim_plants.plant import Plant, PlantSetup
 
@@ -58,6 +58,10 @@ class InkjetPlant(Plant):
 class InkjetSetup(PlantSetup):
     name = "inkjet"
     laws = ("none", "norm-optimal")
+    law_options = {"none": {}, "norm-optimal": {
+        "weight_error": f"q_e, weight of ||e||^2 [1/(m/s)^2]; default {SETUP['laws']['weight_error']:g}",
+        "weight_input": f"r, weight of ||u||^2 [1/V^2]; default {SETUP['laws']['weight_input']:g}",
+        "weight_change": f"s, weight of ||u_j+1 - u_j||^2 [1/V^2]; default {SETUP['laws']['weight_change']:g}"}}
     default_law = "norm-optimal"
     sample_time = SAMPLE_TIME
 
@@ -73,10 +77,8 @@ class InkjetSetup(PlantSetup):
         return InkjetPlant(np.asarray(reference).size, delta, SETUP["measurement_noise"], seed)
 
     def make_law(self, law, reference, options=None) -> Law:
-        self.check_law(law)
+        self.check_law(law, options)
         options = dict(options or {})
-        known = set(SETUP["laws"]) if law == "norm-optimal" else set()
-        check_options(f"inkjet {law}", options, known)
         if law == "none":
             return NoLearningLaw(reference)
         num, den = transfer_function()

@@ -10,6 +10,7 @@ import yaml
 from ilc_core.law import Law
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.ptype import PTypeLaw
+from ilc_core.problem import number_option
 from sim_plants.plant import Plant, PlantSetup
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
@@ -33,6 +34,7 @@ class LagPlant(Plant):
 class LagSetup(PlantSetup):
     name = "lag"
     laws = ("none", "ptype")
+    law_options = {"none": {}, "ptype": {"gain": f"P-type learning gain [-]; default {PARAMS['ptype_gain']}"}}
     default_law = "ptype"
     sample_time = PARAMS["sample_time"]
 
@@ -45,8 +47,8 @@ class LagSetup(PlantSetup):
         return LagPlant(reference.size, PARAMS["b"] * (1 + err), seed)
 
     def make_law(self, law, reference, options=None) -> Law:
-        self.check_law(law)
+        self.check_law(law, options)
         if law == "none":
             return NoLearningLaw(reference)
-        gain = float((options or {}).get("gain", PARAMS["ptype_gain"]))
+        gain = number_option(options or {}, "gain", PARAMS["ptype_gain"])
         return PTypeLaw(reference, gain=gain, relative_degree=1)

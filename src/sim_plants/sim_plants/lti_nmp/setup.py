@@ -17,12 +17,17 @@ from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.prior_art import PriorArtLaw
 from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear import Lifting, LinearLiftedMap
-from ilc_core.problem import check_options, number_option
+from ilc_core.problem import number_option
 from sim_plants.cart_pendulum.setup import rest_to_rest
 from sim_plants.plant import Plant, PlantSetup
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
-OPTIONS = {"gain_factor", "gamma1", "gamma0", "gamma"}  # --option KEY=VALUE accepted by make_law
+LAW_OPTIONS = {  # --option KEY=VALUE accepted by make_law, per law
+    "prior-art": {"gain_factor": f"L = gain_factor (C B)^-1 (A.4) [-]; default {PARAMS['gain_factor']}",
+                  "gamma1": f"weight of the current error in (A.2) [-]; default {PARAMS['gamma1']}",
+                  "gamma0": f"weight of the previous error in (A.2) [-]; default {PARAMS['gamma0']}"},
+    "gradient": {"gamma": f"gradient ILC step [-]; default {PARAMS['gradient_gamma']} (< 2 / ||J||^2 = 0.142)"},
+    "ililc": {}, "newton": {}, "stable-inversion": {}, "feedback": {}}
 A, B, C = (np.array(PARAMS[k], dtype=float) for k in ("A", "B", "C"))
 
 
@@ -60,6 +65,7 @@ class LtiNmpPlant(Plant):
 class LtiNmpSetup(PlantSetup):
     name = "lti-nmp"
     laws = ("prior-art", "ililc", "gradient", "newton", "stable-inversion", "feedback")
+    law_options = LAW_OPTIONS
     default_law = "prior-art"
     sample_time = 1.0  # the appendix is in samples
 
@@ -75,9 +81,8 @@ class LtiNmpSetup(PlantSetup):
         return LtiNmpPlant(len(reference), B * (1.0 + err), seed)
 
     def make_law(self, law, reference, options=None) -> Law:
-        self.check_law(law)
+        self.check_law(law, options)
         options = options or {}
-        check_options("lti-nmp", options, OPTIONS)
         n = len(reference)
         if law == "feedback":
             return NoLearningLaw(reference)

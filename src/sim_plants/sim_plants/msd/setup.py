@@ -13,13 +13,18 @@ from ilc_core.laws.gradient import GradientLaw
 from ilc_core.laws.newton import NewtonLaw
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.nonlinear import CasadiLiftedModel
-from ilc_core.problem import check_options, number_option
+from ilc_core.problem import number_option
 from sim_plants.msd import model as msd
 from sim_plants.msd.perturb import relative_error
 from sim_plants.plant import Plant, PlantSetup
 
 PARAMS = yaml.safe_load((pathlib.Path(__file__).with_name("params.yaml")).read_text())
-OPTIONS = {"gamma", "track_condition", "solver"}  # --option KEY=VALUE accepted by make_law
+LAW_OPTIONS = {  # --option KEY=VALUE accepted by make_law, per law
+    "newton": {"track_condition": "record the condition number of the lifted Jacobian per trial: true | false; "
+                                  "default false",
+               "solver": f"solver of (3.15): inverse | triangular; default {PARAMS['newton_solver']}"},
+    "gradient": {"gamma": f"gradient ILC step [-]; default {PARAMS['gradient_gamma']} (< 2 / ||J(0)||^2 = 0.0175)"},
+    "feedback": {}}
 TS = float(PARAMS["model_sample_time"])
 NOMINAL = msd.theta_vector(PARAMS["nominal"])
 
@@ -42,6 +47,7 @@ class MsdPlant(Plant):
 class MsdSetup(PlantSetup):
     name = "msd"
     laws = ("newton", "gradient", "feedback")
+    law_options = LAW_OPTIONS
     default_law = "newton"
     sample_time = TS
 
@@ -62,9 +68,8 @@ class MsdSetup(PlantSetup):
         return CasadiLiftedModel(step, msd.output_function(), np.zeros(2), n_samples, name="MSD model")
 
     def make_law(self, law, reference, options=None) -> Law:
-        self.check_law(law)
+        self.check_law(law, options)
         options = options or {}
-        check_options("msd", options, OPTIONS)
         if law == "feedback":
             return NoLearningLaw(reference)
         model = self.control_model(len(reference))

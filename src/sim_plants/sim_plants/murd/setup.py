@@ -42,9 +42,25 @@ LAWS = ("none", "ptype", "pd", "norm-optimal", "adaptive-q", "adaptive-q-noncaus
 _ADAPTIVE_KEYS = {"kp", "kd", "omega0_hz", "omega_min_hz", "omega_max_hz", "width", "dwell", "level",
                   "level_fraction", "sten_half_width", "smoothing_time", "pseudo_half_width", "sign_at_zero",
                   "certificate"}
-_OPTION_KEYS = {"none": set(), "ptype": {"gain"}, "pd": {"kp", "kd", "q_hz"},
-                "norm-optimal": {"weight_error", "weight_input", "weight_change", "q_hz"},
-                "adaptive-q": _ADAPTIVE_KEYS, "adaptive-q-noncausal": _ADAPTIVE_KEYS}
+
+
+def _help(law: str, key: str) -> str:
+    """What option ``key`` of ``law`` sets, with its default from params.yaml (per-axis overrides apply)."""
+    meaning = {"gain": "P-type learning gain [-]",
+               "kp": "proportional learning gain, l_e(0) = kp + kd (eq. 8) [-]",
+               "kd": "difference gain, l_e(1) = -kd (eq. 8) [-]",
+               "q_hz": "bandwidth of the fixed Gaussian Q (eq. 11) [Hz]; 0 = no Q",
+               "weight_error": "q_e, weight of ||e||^2 [1/m^2]", "weight_input": "r, weight of ||u||^2 [1/m^2]",
+               "weight_change": "s, weight of ||u - u_j||^2 [1/m^2]"}.get(key, f"AdaptiveQConfig {key} (eq. 12-16)")
+    source = {("ptype", "gain"): "kp", ("pd", "q_hz"): "omega0_hz",
+              ("norm-optimal", "q_hz"): "norm_optimal_q_hz"}.get((law, key), key)
+    return f"{meaning}; default {PARAMS['laws'].get(source)} ({source} in params.yaml)"
+
+
+LAW_OPTIONS = {law: {k: _help(law, k) for k in sorted(keys)} for law, keys in {
+    "none": set(), "ptype": {"gain"}, "pd": {"kp", "kd", "q_hz"},
+    "norm-optimal": {"weight_error", "weight_input", "weight_change", "q_hz"},
+    "adaptive-q": _ADAPTIVE_KEYS, "adaptive-q-noncausal": _ADAPTIVE_KEYS}.items()}
 
 
 def default_path() -> np.ndarray:
@@ -54,10 +70,11 @@ def default_path() -> np.ndarray:
 
 def law_options(axis: str, law: str, options: dict | None) -> dict:
     """Defaults (params.yaml) merged with per-axis overrides and the caller's options; unknown keys rejected."""
-    allowed = _OPTION_KEYS[law]
-    unknown = sorted(set(options or {}) - allowed)
+    allowed = LAW_OPTIONS[law]
+    unknown = sorted(set(options or {}) - set(allowed))
     if unknown:
-        raise LawError(f"unknown option(s) {', '.join(unknown)} for law {law!r}; allowed: {', '.join(sorted(allowed))}")
+        raise LawError(f"unknown option(s) {', '.join(unknown)} for law {law!r} on plant 'murd-{axis}'; {law} takes: "
+                       f"{', '.join(allowed) or 'no options'}")
     return {**PARAMS["laws"], **PARAMS["axes"][axis].get("laws", {}), **(options or {})}
 
 
@@ -104,6 +121,7 @@ class MurdAxisSetup(PlantSetup):
 
     axis = "x"
     laws = LAWS
+    law_options = LAW_OPTIONS
     default_law = "adaptive-q"
     sample_time = SAMPLE_TIME
 
@@ -135,6 +153,7 @@ class MurdSetup(PlantSetup):
 
     name = "murd"
     laws = LAWS
+    law_options = LAW_OPTIONS
     default_law = "adaptive-q"
     sample_time = SAMPLE_TIME
 

@@ -27,7 +27,7 @@ from ilc_core.laws.newton import NewtonLaw
 from ilc_core.laws.none import NoLearningLaw
 from ilc_core.laws.stable_inversion import StableInversionLaw
 from ilc_core.nonlinear.lifting import Lifting
-from ilc_core.problem import check_options, number_option
+from ilc_core.problem import number_option
 from sim_plants.plant import Plant, PlantSetup
 from sim_plants.printhead.models import PARAMS, TruthLoop, control_model
 from sim_plants.printhead.multirate import MultirateLaw
@@ -36,7 +36,19 @@ from sim_plants.printhead.reference import default_reference
 
 RATIO = int(PARAMS["rate_ratio"])
 INPUT_LIMITS = (-24.0, 24.0)  # [V] motor voltage limits (surrogate: not given in the source)
-_OPTIONS = {"gamma", "gain", "edge", "filter", "q_gain", "zeros", "terminal", "switching"}
+_MODEL = {"zeros": "control-model zeros: corrected | as-printed (Table 5.1 erratum); default corrected"}
+_INVERSE = {"switching": "switching of the stable inverse: stable (Thm 5.3) | unstable (Thm 5.4); default stable",
+            "terminal": "terminal condition of the stable inverse: last | beyond; default last"}
+_FILTER = {"filter": "apply the zero-phase Q = I F I F (5.80) and the edge mask: true | false; default true",
+           "q_gain": "Q low-pass gain: unit (DC gain 1) | as-printed (Table 5.1 b); default unit",
+           "edge": f"samples zeroed at each end of the lifted ILC output [samples]; default {PARAMS['edge_mask']}"}
+LAW_OPTIONS = {  # --option KEY=VALUE accepted by make_law, per law
+    "feedback": {},
+    "ililc": {**_MODEL, **_INVERSE, **_FILTER},
+    "stable-inversion": {**_MODEL, **_INVERSE},
+    "gradient": {**_MODEL, **_FILTER, "gamma": f"gamma of (5.82) [-]; default {PARAMS['gradient_gain']}"},
+    "ptype": {**_MODEL, **_FILTER, "gain": f"P of (5.85) [V/m]; default {PARAMS['ptype_gain']}"},
+    "newton": {**_MODEL, **_FILTER}}
 
 
 class PrintheadPlant(Plant):
@@ -63,6 +75,7 @@ class PrintheadPlant(Plant):
 class PrintheadSetup(PlantSetup):
     name = "printhead"
     laws = ("ililc", "gradient", "ptype", "stable-inversion", "feedback", "newton")
+    law_options = LAW_OPTIONS
     default_law = "ililc"
     sample_time = PARAMS["truth"]["sample_time"]
 
@@ -77,9 +90,8 @@ class PrintheadSetup(PlantSetup):
         return PrintheadPlant(reference, seed=seed, gain_error=err)
 
     def make_law(self, law, reference, options=None) -> Law:
-        self.check_law(law)
+        self.check_law(law, options)
         opts = dict(options or {})
-        check_options("printhead", opts, _OPTIONS)
         reference = np.asarray(reference, dtype=np.float64)
         r_slow = downsample(reference, RATIO)
         return MultirateLaw(reference, self._control_law(law, r_slow, opts), RATIO)

@@ -405,6 +405,7 @@ def test_real_learner_state_folder_read_only_or_full_at_start_up(ros_env, tmp_pa
     ({"modle": "printhead"}, "learner: unknown parameter modle for node learner"),
     ({"law_options": "[1, 2]"}, "learner: parameter law_options: expected a JSON object"),
     ({"law_options": "{gain: 1"}, "learner: parameter law_options: not JSON"),
+    ({"law_options": '{"gian": 1}'}, "learner: unknown option(s) gian for law 'ptype' on plant 'lag'"),
 ])
 def test_real_learner_parameter_errors_are_one_line(ros_env, params, message):
     code, err = run_learner(ros_env, params)

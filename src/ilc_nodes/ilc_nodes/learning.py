@@ -109,8 +109,8 @@ class LearnerCore:
         self.model = problem.name
         self.sample_time = float(problem.sample_time)
         self.law_name = law or problem.default_law
-        problem.check_law(self.law_name)
         self.options = dict(options or {})
+        problem.check_law(self.law_name, self.options)
         self.reference = problem.reference(reference_file or None)
         self.input_bounds = input_bounds(problem, self.reference, max_input)
         if not 0 <= max_trial_jump < TRIAL_LIMIT:

@@ -98,13 +98,17 @@ class Graph:
         out = subprocess.DEVNULL
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
-            out = open(self.log_dir / f"{label.replace('/', '_').replace(' ', '_')}.log", "w")
+            out = open(self.log_path(label), "w")
         p = subprocess.Popen(node_command(node) + args, env=self.env, stdout=out, stderr=subprocess.STDOUT,
                              start_new_session=True)
         if out is not subprocess.DEVNULL:
             out.close()
         self.procs.append((label, p))
         return p
+
+    def log_path(self, label: str) -> pathlib.Path:
+        """The file the process ``label`` writes its output to (log_dir set)."""
+        return self.log_dir / f"{label.replace('/', '_').replace(' ', '_')}.log"
 
     def dead(self) -> list[str]:
         return [f"{label} (exit {p.returncode})" for label, p in self.procs if p.poll() is not None]

@@ -23,25 +23,9 @@ def default_plant() -> str:
     return "printhead" if "printhead" in PLANTS else "lag"
 
 
-def plan(plant: str) -> list[dict]:
-    """One entry per plant process: label, executable, namespace, plant parameters, learner parameters."""
-    if plant == "murd":
-        return [{"label": f"murd/{a}", "exe": "murd", "ns": f"/murd/{a}", "params": {"axis": a},
-                 "learner": {"model": f"murd-{a}"}} for a in "xyz"]
-    exe = {"printhead": "printhead", "ejet": "ejet", "inkjet": "inkjet_channel"}.get(plant, "plant")
-    params = {} if exe != "plant" else {"plant": plant}
-    return [{"label": plant, "exe": exe, "ns": f"/{plant}", "params": params, "learner": {"model": plant}}]
-
-
-def file_plan(name: str, model_file: pathlib.Path) -> list[dict]:
-    """The generic plant node simulating a description file's truth, and a learner on the same file."""
-    path = str(model_file.resolve())
-    return [{"label": name, "exe": "plant", "ns": f"/{name}", "params": {"model_file": path},
-             "learner": {"model_file": path}}]
-
-
-def problems(args) -> tuple[str, list[dict], list]:
-    """(plant label, process plan, the setup of each entry) for --plant or --model-file; CommandError if unknown."""
+def problems(args) -> tuple[str, list]:
+    """(plant label, the setup of each learner's model) for --plant or --model-file; CommandError if unknown."""
+    from ilc_nodes.graph_spec import channels
     from sim_plants.registry import PLANTS, get_setup
 
     if args.model_file:
@@ -53,13 +37,40 @@ def problems(args) -> tuple[str, list[dict], list]:
             setup = DescribedSetup(args.model_file)
         except (ValueError, OSError) as exc:
             raise CommandError(str(exc)) from exc
-        return setup.name, file_plan(setup.name, pathlib.Path(args.model_file)), [setup]
+        return setup.name, [setup]
     plant = args.plant or default_plant()
-    entries = plan(plant)
-    for e in entries:
-        if e["learner"]["model"] not in PLANTS:
-            raise CommandError(f"plant {e['learner']['model']!r} is not available; known: {', '.join(sorted(PLANTS))}")
-    return plant, entries, [get_setup(e["learner"]["model"]) for e in entries]
+    models = [c.learner["model"] for c in channels(plant)]
+    for model in models:
+        if model not in PLANTS:
+            raise CommandError(f"plant {model!r} is not available; known: {', '.join(sorted(PLANTS))}")
+    return plant, [get_setup(m) for m in models]
+
+
+def check_law(setups: list, law: str, law_options: str) -> None:
+    """Build the law on every channel once, so that a wrong law or option fails before any process starts."""
+    import json
+
+    try:
+        options = json.loads(law_options or "{}")
+    except json.JSONDecodeError as exc:
+        raise CommandError(f"--law-options is not JSON: {exc}") from None
+    if not isinstance(options, dict):
+        raise CommandError("--law-options must be a JSON object, e.g. '{\"gain\": 0.5}'")
+    for setup in setups:
+        try:
+            setup.check_law(law)
+            setup.make_law(law, setup.reference(), dict(options))
+        except ValueError as exc:
+            raise CommandError(str(exc)) from exc
+
+
+def log_tail(path: pathlib.Path, lines: int = 6) -> str:
+    """The last lines a process wrote (its own error), indented."""
+    try:
+        text = path.read_text(errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return "\n".join("    " + line for line in text[-lines:])
 
 
 def register(sub):
@@ -88,32 +99,49 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def run(args):
-    from ilc_nodes.graph import Graph, local_env, ros_args
+class Terminated(Exception):
+    """SIGTERM reached the demo: stop the graph as for Ctrl-C."""
 
-    plant, entries, setups = problems(args)
+
+def _on_sigterm(signum, frame):
+    raise Terminated
+
+
+def run(args):
+    import signal
+
+    from ilc_nodes.cli.progress import stage
+    from ilc_nodes.graph import Graph, local_env
+    from ilc_nodes.graph_spec import channels, demo_graph
+
     if args.trials < 1:
         raise CommandError("--trials must be >= 1")
+    plant, setups = problems(args)
     law = args.law or setups[0].default_law
-    for setup in setups:
-        try:
-            setup.check_law(law)
-        except ValueError as exc:
-            raise CommandError(str(exc)) from exc
+    with stage("demo", f"building law {law} for {plant}", args.json):
+        check_law(setups, law, args.law_options)
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d_%H%M%S")
     log_dir = pathlib.Path(args.log or f"logs/demo_{plant}_{stamp}").resolve()
     if (log_dir / "bag").exists():
         raise CommandError(f"{log_dir / 'bag'} already exists; choose another --log directory")
     log_dir.mkdir(parents=True, exist_ok=True)
+    pulse_server = not args.no_pulse_server and importlib.util.find_spec("ilc_core.pulse.request") is not None
+    nodes = demo_graph(plant, law, args.trials, str(log_dir), seed=args.seed, law_options=args.law_options,
+                       pulse_server=pulse_server, pulse_method=args.pulse_method, model_file=args.model_file)
+    pairs = channels(plant, args.model_file)
     env = local_env()
     graph = Graph(env, log_dir / "processes")
     timeout = args.timeout or 60.0 + 5.0 * args.trials
     rows = []
+    failure = ""
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
 
     import rclpy
 
     rclpy.init(args=["--ros-args"], domain_id=int(env["ROS_DOMAIN_ID"]))
     try:
+        from ilc_topics.qos import STATUS_QOS
+
         from ilc_msgs.msg import LearningStatus
 
         node = rclpy.create_node("ilc_demo")
@@ -125,41 +153,34 @@ def run(args):
                          "state": STATE_NAMES.get(msg.state, str(msg.state)), "message": msg.message})
             done[label] = max(done.get(label, -1), msg.trial)
             if not args.json:
-                tag = f"{label:>9} " if len(entries) > 1 else ""
+                tag = f"{label:>9} " if len(pairs) > 1 else ""
                 extra = "" if msg.state == 0 else f"  [{STATE_NAMES.get(msg.state)}] {msg.message}"
                 print(f"{tag}trial {msg.trial:>3}  NRMSE {msg.nrmse:.4e}  max|e| {msg.error_max:.4e}  "
                       f"update {1e3 * msg.update_seconds:7.2f} ms{extra}", flush=True)
 
-        from ilc_topics.qos import STATUS_QOS
-
-        subs = [node.create_subscription(LearningStatus, f"{e['ns']}/learning_status",
-                                         lambda m, lab=e["label"]: on_status(m, lab), STATUS_QOS) for e in entries]
-        graph.start("trial_logger", "trial_logger", ros_args(params={"output": str(log_dir / "bag")}))
-        pulse_server = not args.no_pulse_server and importlib.util.find_spec("ilc_core.pulse.request") is not None
-        if pulse_server:
-            graph.start("pulse_server", "pulse_server", ros_args())
-        for e in entries:
-            graph.start(f"learner {e['label']}", "learner", ros_args(e["ns"], {
-                **e["learner"], "law": law, "law_options": args.law_options,
-                "state_file": str(log_dir / f"learner_{e['label'].replace('/', '_')}.npz")}))
+        subs = [node.create_subscription(LearningStatus, f"{c.namespace}/learning_status",
+                                         lambda m, lab=c.label: on_status(m, lab), STATUS_QOS) for c in pairs]
         deadline = time.monotonic() + timeout
-        failure = ""
-        # Plants start once every learner is up (its law built, its status publisher matched).
-        while not all(s.get_publisher_count() for s in subs) and not graph.dead() and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        pulse = {"pulse_method": args.pulse_method} if plant == "inkjet" and pulse_server and args.pulse_method else {}
-        for e in entries:
-            graph.start(f"plant {e['label']}", e["exe"], ros_args(e["ns"], {
-                **e["params"], **pulse, "seed": args.seed, "n_trials": args.trials, "wait_for_subscribers": 2,
-                "feedforward_timeout": 10.0}))
+        with stage("demo", "starting trial logger, pulse server and learner(s)", args.json):
+            for spec in nodes:
+                if spec.role != "plant":
+                    graph.start(spec.label, spec.executable, spec_args(spec))
+            # Plants start once every learner is up (its law built, its status publisher matched).
+            while not all(s.get_publisher_count() for s in subs) and not graph.dead() \
+                    and time.monotonic() < deadline:
+                rclpy.spin_once(node, timeout_sec=0.1)
+        for spec in nodes:
+            if spec.role == "plant":
+                graph.start(spec.label, spec.executable, spec_args(spec))
         if not args.json:
-            start = f", trial 0 on the {args.pulse_method} pulse from design_pulse" if pulse else ""
+            start = (f", trial 0 on the {args.pulse_method} pulse from design_pulse"
+                     if any("pulse_method" in s.parameters for s in nodes) else "")
             print(f"demo: plant {plant}, law {law}, {args.trials} trials{start}, ROS_DOMAIN_ID "
                   f"{env['ROS_DOMAIN_ID']}, log {log_dir}", flush=True)
-        while len(done) < len(entries) or min(done.values()) < args.trials - 1:
+        while len(done) < len(pairs) or min(done.values()) < args.trials - 1:
             rclpy.spin_once(node, timeout_sec=0.1)
             if graph.dead():
-                failure = f"process(es) exited early: {', '.join(graph.dead())}; see {log_dir / 'processes'}"
+                failure = early_exit_report(graph, log_dir)
                 break
             if time.monotonic() > deadline:
                 failure = f"timed out after {timeout:g} s; see {log_dir / 'processes'}"
@@ -167,11 +188,15 @@ def run(args):
         node.destroy_node()
     except KeyboardInterrupt:
         failure = "interrupted"
+    except Terminated:
+        failure = "terminated (SIGTERM)"
     finally:
-        order = [f"plant {e['label']}" for e in entries] + [f"learner {e['label']}" for e in entries]
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the clean stop short
+        order = [s.label for s in nodes if s.role == "plant"] + [s.label for s in nodes if s.role == "learner"]
         graph.stop(order + ["pulse_server", "trial_logger"])
         if rclpy.ok():
             rclpy.shutdown()
+        signal.signal(signal.SIGTERM, previous)
     if args.json:
         import json
 
@@ -180,3 +205,19 @@ def run(args):
         print(f"demo: stopped; log directory {log_dir} (bag: {log_dir / 'bag'})")
     if failure:
         raise CommandError(failure)
+
+
+def spec_args(spec) -> list[str]:
+    from ilc_nodes.graph import ros_args
+
+    return ros_args(spec.namespace, spec.parameters)
+
+
+def early_exit_report(graph, log_dir: pathlib.Path) -> str:
+    """Which processes exited early, each with the last lines it wrote (its own error)."""
+    parts = []
+    for label, p in graph.procs:
+        if p.poll() is not None:
+            tail = log_tail(graph.log_path(label))
+            parts.append(f"{label} exited with status {p.returncode}" + (f":\n{tail}" if tail else ""))
+    return "process(es) exited early: " + "\n".join(parts) + f"\n(all logs: {log_dir / 'processes'})"

@@ -7,13 +7,18 @@
   realisation and against the samples, solver status and which solver answered
 * theorem1_refusal: robust-common on the printed polytope (not quadratically stable): seconds of the answer
   in process (designer loaded, as in the pulse server) and in a new `ilc pulse design` process, the rate
-* half.<method>: robust-common and robust-pdlf on the half-size polytope (vertices Delta_i / 2, quadratically
-  stable), where Theorem 1 is feasible: the same figures (--no-half skips them: Theorem 2 takes ~40 s there)
+* speed.<figure>: issue 15's rows, each next to the baseline measured in the same run (the ilc_core package of
+  --baseline REV, extracted from git into a temporary directory): theorem2 (robust-pdlf, printed polytope),
+  theorem1_half and theorem2_half (robust-common / robust-pdlf on the half-size polytope, vertices Delta_i / 2,
+  quadratically stable, where Theorem 1 is feasible; --no-half skips them). Every design runs in a fresh
+  process, baseline and current alternately, --repeat times; seconds are medians, the bounds and solvers those
+  of the last run (they do not vary between runs)
 * grid_eval_s:  worst-case evaluation of one rational filter on the 101 x 101 masked grid (6831 models),
   filter Gramians (generator_costs) plus the exact cost of its 800-sample waveform (waveform_costs)
 * cache_hit_ms: median of 20 identical cached requests (in-process; a new process adds the imports)
 * sweep_s:      DoD sweep, 3 pulses x 5 channel models x 36 frequencies x 12 drops; with its spreads
 Usage: python bench/bench_pulse.py [--methods nominal,robust-pdlf,robust-common,fir] [--no-half]
+                                   [--repeat 3] [--baseline 24d1290]
 """
 
 from __future__ import annotations
@@ -23,12 +28,16 @@ import json
 import os
 import pathlib
 import subprocess
+import sys
 import tempfile
 import time
 
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
+BASELINE = "24d1290"  # main before the issue-15 pulse work (IPM with a max-diagonal shift, 2 refinement steps)
+SPEED = {"theorem2": ("robust-pdlf", False), "theorem1_half": ("robust-common", True),
+         "theorem2_half": ("robust-pdlf", True)}
 
 
 def design(method: str, **fields) -> tuple[dict, dict]:
@@ -51,6 +60,56 @@ def design(method: str, **fields) -> tuple[dict, dict]:
            "status": r["solver_status"], "solver": d["solver"], "analysis_solver": d.get("analysis_solver"),
            "max_abs_u": float(np.max(np.abs(r["waveform"])))}
     return r, row
+
+
+def speed_child(figure: str) -> dict:
+    """One design of a speed figure in this process (the ilc_core on sys.path: current or baseline)."""
+    from sim_plants.inkjet import channel
+
+    method, half = SPEED[figure]
+    fields = {}
+    if half:
+        vnum, vden = channel.vertex_models(0.5 * channel.vertices())
+        fields = {"vertex_numerators": vnum.tolist(), "vertex_denominators": vden.tolist()}
+    import cvxpy  # noqa: F401  (imported before the clock starts: 1.2 s, the same in both)
+
+    import ilc_core
+
+    return {**design(method, **fields)[1], "ilc_core": os.path.dirname(ilc_core.__file__)}
+
+
+def speed(figures: list, repeat: int, baseline: str) -> dict:
+    """Each figure for the baseline revision and the current tree, in fresh processes, alternately."""
+    with tempfile.TemporaryDirectory(prefix="bench-pulse-baseline-") as tmp:
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", baseline, "src/ilc_core/ilc_core"],
+                                 capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        paths = {"baseline": os.path.join(tmp, "src", "ilc_core"), "new": str(REPO / "src" / "ilc_core")}
+        runs = {f: {k: [] for k in paths} for f in figures}
+        for _ in range(repeat):
+            for figure in figures:
+                for kind, path in paths.items():
+                    env = dict(os.environ, PYTHONPATH=os.pathsep.join([path, os.environ.get("PYTHONPATH", "")]))
+                    out = subprocess.run([sys.executable, __file__, "--speed-child", figure], env=env,
+                                         capture_output=True, text=True, timeout=900, check=True)
+                    row = json.loads(out.stdout.strip().splitlines()[-1])
+                    if not row["ilc_core"].startswith(path):
+                        raise RuntimeError(f"the {kind} run imported ilc_core from {row['ilc_core']}, not {path}")
+                    runs[figure][kind].append(row)
+    result = {}
+    for figure, kinds in runs.items():
+        result[figure] = {}
+        for kind, rows in kinds.items():
+            row = dict(rows[-1])
+            for key in ("seconds", "solver_seconds", "certificate_seconds"):
+                values = [r[key] for r in rows if r.get(key) is not None]
+                row[key] = float(np.median(values)) if values else None
+                row[key + "_runs"] = values
+            result[figure][kind] = row
+        b, n = result[figure]["baseline"]["seconds"], result[figure]["new"]["seconds"]
+        result[figure]["speedup"] = b / n if b and n else None
+    result["baseline_revision"] = baseline
+    return result
 
 
 def theorem1_refusal() -> dict:
@@ -124,7 +183,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--methods", default="nominal,robust-pdlf,robust-common,fir")
     parser.add_argument("--no-half", action="store_true", help="skip the half-size polytope designs")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per speed figure and implementation")
+    parser.add_argument("--baseline", default=BASELINE, help="git revision of the baseline ilc_core")
+    parser.add_argument("--speed-child", metavar="FIGURE", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.speed_child:
+        print(json.dumps(speed_child(args.speed_child)))
+        return
     os.environ["ILC_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench-pulse-")
     from ilc_core.pulse.reference import trapezoid
     from sim_plants.inkjet import channel
@@ -136,10 +201,8 @@ def main() -> None:
         if method in ("nominal", "robust-pdlf"):
             pulses[method] = np.asarray(r["waveform"])
     out["theorem1_refusal"] = theorem1_refusal()
-    if not args.no_half:
-        vnum, vden = channel.vertex_models(0.5 * channel.vertices())
-        half = {"vertex_numerators": vnum.tolist(), "vertex_denominators": vden.tolist()}
-        out["half"] = {m: design(m, **half)[1] for m in ("robust-common", "robust-pdlf")}
+    figures = [f for f in SPEED if not (args.no_half and SPEED[f][1])]
+    out["speed"] = speed(figures, args.repeat, args.baseline)
     pulses["trapezoid"] = trapezoid(channel.PARAMS["surrogate_reference"])
     out["grid_eval_s"] = grid_eval()
     out["cache_hit_ms"] = cache_hit_ms()

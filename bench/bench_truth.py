@@ -7,7 +7,7 @@ Every figure is the median of several runs, next to its baselines measured in th
 * e-jet ejection (146 500 RK4 steps): compiled, virtual machine, the former mapaccum graph (target <= 50 ms);
 * cart-pendulum and MSD trials: compiled against the former Python loops, and the estimated time of the
   Table 4.2 study (20 bins x 50 models x 50 trials, ILILC and gradient ILC) on 2 cores with the law updates;
-* the one-off compile time of each step library with an empty cache (a temporary ILC_ROS_CACHE).
+* the one-off compile time of each step library with an empty cache (a temporary ILC_CACHE_DIR).
 Wall-clock seconds (``*_s``); ``*_cpu_s`` is the process CPU time of the same call, which other jobs on shared
 cores inflate less.
 Run: python bench/bench_truth.py  (about a minute).
@@ -35,9 +35,9 @@ from sim_plants.ejet.setup import EjetSetup, nominal_pulse
 from sim_plants.msd import model as msd
 from sim_plants.msd.setup import PARAMS as MSD_PARAMS
 from sim_plants.msd.setup import MsdSetup
-from sim_plants.plant import StepLoop
 from sim_plants.printhead.models import TruthLoop, truth_step
 from sim_plants.printhead.setup import PrintheadSetup
+from sim_plants.stepper import StepLoop
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
 import test_truth_speed_paths as oracles  # noqa: E402  (the former implementations, kept only there)
@@ -149,10 +149,10 @@ def cold_compile() -> dict:
     """Seconds to generate and compile each step library into an empty cache."""
     steps = {"printhead": truth_step(5), "ejet": ejet_truth.step_function(1e-7),
              "cart_pendulum": cp.truth_step(CP_TS, G), "msd_rk4": msd.rk4_truth_step(1e-3)}
-    old = os.environ.get("ILC_ROS_CACHE")
+    old = os.environ.get("ILC_CACHE_DIR")
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        os.environ["ILC_ROS_CACHE"] = tmp
+        os.environ["ILC_CACHE_DIR"] = tmp
         try:
             for name, step in steps.items():
                 t0 = time.perf_counter()
@@ -160,9 +160,9 @@ def cold_compile() -> dict:
                 out[name] = time.perf_counter() - t0
         finally:
             if old is None:
-                del os.environ["ILC_ROS_CACHE"]
+                del os.environ["ILC_CACHE_DIR"]
             else:
-                os.environ["ILC_ROS_CACHE"] = old
+                os.environ["ILC_CACHE_DIR"] = old
     return out
 
 

@@ -1,4 +1,4 @@
-"""The compiled truth loops (sim_plants.plant.StepLoop, issue 15) against the implementations they replaced.
+"""The compiled truth loops (sim_plants.stepper.StepLoop, issue 15) against the implementations they replaced.
 
 The oracles below are the pure-Python / CasADi-VM truth loops as they were on main before the step functions
 were compiled (deleted from src, kept here only as test oracles): printhead truth loop, e-jet RK4 automaton with
@@ -26,9 +26,9 @@ from sim_plants.ejet.setup import nominal_pulse
 from sim_plants.ejet.truth import EjetValidityError, TruthSimulator
 from sim_plants.msd import model as msd
 from sim_plants.msd.setup import NOMINAL as MSD_NOMINAL
-from sim_plants.plant import StepLoop
 from sim_plants.printhead.models import TruthLoop, _round_half_even
 from sim_plants.printhead.setup import PrintheadSetup
+from sim_plants.stepper import StepLoop
 
 RTOL = 1e-9
 HAS_CC = shutil.which(os.environ.get("CC") or "cc") is not None
@@ -258,7 +258,7 @@ def _toy_reference(x0, W, theta, substeps):
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("substeps", [1, 3])
 def test_step_loop_runs_the_step_over_the_trial(backend, substeps, tmp_path, monkeypatch):
-    monkeypatch.setenv("ILC_ROS_CACHE", str(tmp_path))
+    monkeypatch.setenv("ILC_CACHE_DIR", str(tmp_path))
     loop = StepLoop(_toy_step(), backend)
     W = np.random.default_rng(0).standard_normal((50, 2))
     theta = [0.5, 0.1, -0.2, 0.7]
@@ -268,7 +268,7 @@ def test_step_loop_runs_the_step_over_the_trial(backend, substeps, tmp_path, mon
 
 @pytest.mark.skipif(not HAS_CC, reason="no C compiler")
 def test_compiled_library_is_cached_and_reused(tmp_path, monkeypatch):
-    monkeypatch.setenv("ILC_ROS_CACHE", str(tmp_path))
+    monkeypatch.setenv("ILC_CACHE_DIR", str(tmp_path))
     StepLoop(_toy_step(), "compiled")
     libs = sorted((tmp_path / "truth").glob("toy_truth_step-*.so"))
     assert len(libs) == 1
@@ -279,7 +279,7 @@ def test_compiled_library_is_cached_and_reused(tmp_path, monkeypatch):
 
 
 def test_missing_compiler_is_an_error_or_falls_back_to_the_vm(tmp_path, monkeypatch):
-    monkeypatch.setenv("ILC_ROS_CACHE", str(tmp_path))
+    monkeypatch.setenv("ILC_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CC", "no-such-compiler")
     with pytest.raises(RuntimeError, match="no C compiler 'no-such-compiler'"):
         StepLoop(_toy_step(), "compiled")

@@ -3,7 +3,7 @@
 State x(k) = [y(k), y(k+1), z(k), z(k+1)] (tip position y, cart position z, in m), input
 u(k) the ILC adjustment of the feedback reference (4.56), force c = kappa_0 (r + u) - K x (4.55).
 The same code runs on floats (``math``) and CasADi symbols (truth step, control model, inverse),
-selected by the ``lib`` argument; the truth recursion runs as compiled C (sim_plants.plant.StepLoop).
+selected by the ``lib`` argument; the truth recursion runs as compiled C (sim_plants.stepper.StepLoop).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from sim_plants.plant import StepLoop
+from sim_plants.stepper import StepLoop
 
 N_THETA = 10  # Mc, Mp, H, dc, dp, kappa_0..kappa_4 (the parameters perturbed by 4.58)
 

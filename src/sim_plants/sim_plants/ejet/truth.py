@@ -10,7 +10,7 @@ volume outside the nozzle, V(t) = V(0) + int Q (equal to eq. 2.17 in build-up).
 
 One RK4 step is one CasADi function of the state, the held input and the parameters; the
 trial runs it (substeps per sample, samples per trial) as compiled C, or in CasADi's virtual
-machine where no C compiler works (sim_plants.plant.StepLoop).
+machine where no C compiler works (sim_plants.stepper.StepLoop).
 Leaving the model's validity is recorded inside the graph (first time, location, reason)
 and raised as :class:`EjetValidityError` after the run.
 """
@@ -26,7 +26,7 @@ import numpy as np
 
 from sim_plants.ejet import physics as ph
 from sim_plants.ejet.params import EjetParams, load_yaml
-from sim_plants.plant import StepLoop
+from sim_plants.stepper import StepLoop
 
 LOCATIONS = {1: "build-up", 2: "jetting", 3: "relaxation"}
 VALIDITY = {
@@ -158,7 +158,7 @@ class TruthSimulator:
     sample_time, rk4_step : float, optional
         T_s and the RK4 step [s] (params.yaml: 50 us, 100 ns); T_s must be a multiple.
     backend : {"auto", "compiled", "vm"}
-        How :func:`step_function` runs over a trial (:class:`sim_plants.plant.StepLoop`).
+        How :func:`step_function` runs over a trial (:class:`sim_plants.stepper.StepLoop`).
     """
 
     def __init__(self, params: EjetParams, n_samples: int, sample_time: float | None = None,

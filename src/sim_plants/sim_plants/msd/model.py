@@ -1,6 +1,6 @@
 """Piecewise nonlinear mass-spring-damper (Spiegel Sec. 3.3): RK4 truth (3.16-3.17) and the
 closed-form hybrid forward-Euler control model (3.18-3.20) for Newton ILC. The truth steps are
-CasADi functions run over a trial as compiled C (sim_plants.plant.StepLoop).
+CasADi functions run over a trial as compiled C (sim_plants.stepper.StepLoop).
 
 Parameters theta = [m, rho0, rho1, nu, kappa0, kappa1] (eq. 3.22), dimensionless as printed.
 """
@@ -13,7 +13,7 @@ import casadi as ca
 import numpy as np
 
 from ilc_core.hybrid import closed_form
-from sim_plants.plant import StepLoop
+from sim_plants.stepper import StepLoop
 
 THETA_NAMES = ("mass", "rho0", "rho1", "damping", "kappa0", "kappa1")
 

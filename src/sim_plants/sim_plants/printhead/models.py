@@ -25,7 +25,7 @@ import yaml
 from scipy.signal import zpk2ss
 
 from ilc_core.inversion.pwa import PWAModel
-from sim_plants.plant import StepLoop
+from sim_plants.stepper import StepLoop
 
 PARAMS = yaml.safe_load(pathlib.Path(__file__).with_name("params.yaml").read_text())
 
@@ -159,7 +159,7 @@ class TruthLoop:
     gain_scale : float
         Factor on the truth plant gain (``--model-error`` E gives 1 + E; 1 is Table 5.1).
     backend : {"auto", "compiled", "vm"}
-        How :func:`truth_step` runs over a trial (:class:`sim_plants.plant.StepLoop`).
+        How :func:`truth_step` runs over a trial (:class:`sim_plants.stepper.StepLoop`).
     """
 
     def __init__(self, noise: bool = True, encoder: bool = True, gain_scale: float = 1.0, backend: str = "auto"):

@@ -11,7 +11,11 @@ from trial to trial, the output carries fresh noise as a real plant's does) go t
 4. ``dds``: a bare raw subscriber process that only counts the bytes (the transport's ceiling:
    Fast DDS on localhost, reliable, at most ``--in-flight`` unacknowledged messages).
 5. ``logger``: the real ``trial_logger`` process, from the first publish until the bag is
-   finalised (SIGINT, summary, footer, fsync), and the drops (published minus in the bag).
+   finalised (SIGINT, summary, footer, fsync: its "finalised" line), and the drops (published
+   minus in the bag); ``stop_seconds``: SIGINT -> finalised, ``exit_seconds``: -> process exit.
+
+For 4 and 5 the same process is also started and stopped without messages (``*_idle``): its
+CPU seconds are subtracted to give ``mb_per_cpu_second_net``, the subscriber's cost per message.
 
 Every stage also reports the CPU seconds it cost (``cpu_seconds``: this process, i.e. the
 writer stages and the publisher; ``child_cpu_seconds``: the subscriber or logger process): on
@@ -25,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import pathlib
 import random
@@ -192,8 +197,11 @@ def logger(data: list[bytes], env: dict, monitor, in_flight: int, work: pathlib.
         t0 = publish_all(monitor, topic, data, in_flight)
         t_acked = time.perf_counter()
         os.killpg(p.pid, signal.SIGINT)
-        code = p.wait(120)
+        while p.poll() is None and "finalised" not in log.read_text():  # the logger's last line
+            time.sleep(0.005)
         t_done = time.perf_counter()
+        code = p.wait(120)
+        t_exit = time.perf_counter()
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
@@ -201,7 +209,8 @@ def logger(data: list[bytes], env: dict, monitor, in_flight: int, work: pathlib.
     res = read_bag(out)
     logged = [m.data for m in res.messages if m.topic == topic]
     text = log.read_text()
-    return {"seconds": t_done - t0, "delivery_seconds": t_acked - t0, "exit_status": code,
+    return {"seconds": t_done - t0, "delivery_seconds": t_acked - t0, "stop_seconds": t_done - t_acked,
+            "exit_seconds": t_exit - t_done, "exit_status": code,
             "logged": len(logged), "dropped": len(data) - len(logged), "identical": logged == data,
             "bag_complete": res.complete, "file_mb": sum(f.stat().st_size for f in out.glob("*.mcap")) / 1e6,
             "back_pressure_waits": int(text.split("back-pressure waits ")[1].split(",")[0])
@@ -218,6 +227,18 @@ def timed(stage, *args) -> dict:
     return out
 
 
+def idle(command: list[str], env: dict, monitor, topic: str) -> dict:
+    """Start a subscriber process, wait until it matches, stop it: its start-up and shut-down cost."""
+    p = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
+    try:
+        wait_matched(monitor, topic)
+    finally:
+        os.killpg(p.pid, signal.SIGINT)
+        p.wait(60)
+    return {"seconds": math.nan}
+
+
 def summary(runs: list[dict], mb: float) -> dict:
     rates = [mb / r["seconds"] for r in runs]
     out = {"mb_per_second": statistics.median(rates), "mb_per_second_runs": [round(r, 1) for r in rates]}
@@ -228,6 +249,8 @@ def summary(runs: list[dict], mb: float) -> dict:
             out[key] = value
     if "delivery_seconds" in runs[0]:
         out["mb_per_second_delivery"] = statistics.median(mb / r["delivery_seconds"] for r in runs)
+        out["stop_seconds"] = statistics.median(r["stop_seconds"] for r in runs)  # SIGINT -> bag finalised
+        out["exit_seconds"] = statistics.median(r["exit_seconds"] for r in runs)  # finalised -> process exit
     if "dropped" in runs[0]:
         out["dropped"] = sum(r["dropped"] for r in runs)
     return out
@@ -241,6 +264,7 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--in-flight", type=int, default=4, help="unacknowledged messages the publisher allows")
     args = ap.parse_args()
+    from ilc_nodes.graph import node_command, ros_args
     from ilc_nodes.monitor import Monitor
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -248,7 +272,8 @@ def main():
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
     data = payloads(args.samples, args.trials)
     mb = sum(map(len, data)) / 1e6
-    runs: dict[str, list] = {k: [] for k in ("raw_file", "mcap_writer", "bag_writer", "dds", "logger")}
+    runs: dict[str, list] = {k: [] for k in ("raw_file", "mcap_writer", "bag_writer", "dds", "logger", "dds_idle",
+                                             "logger_idle")}
     with tempfile.TemporaryDirectory(prefix="bench_logger_") as tmp:
         work = pathlib.Path(tmp)
         env["ROS_LOG_DIR"] = os.environ["ROS_LOG_DIR"] = str(work / "ros_log")
@@ -263,11 +288,22 @@ def main():
                 runs["dds"].append(timed(dds, data, env, monitor, args.in_flight, f"/bench/dds_{r}"))
                 runs["logger"].append(timed(logger, data, env, monitor, args.in_flight, d, args.compression,
                                             f"/bench/logger_{r}"))
+                runs["dds_idle"].append(timed(idle, [sys.executable, "-c", COUNTER, "1", f"/bench/idle_{r}"], env,
+                                              monitor, f"/bench/idle_{r}"))
+                runs["logger_idle"].append(timed(idle, node_command("trial_logger") + ros_args("", {
+                    "output": str(d / "idle_bag"), "topics": [f"/bench/idle_logger_{r}"]}), env, monitor,
+                    f"/bench/idle_logger_{r}"))
                 for f in d.rglob("*.*"):
                     f.unlink()  # keep the temporary disk use to one run
         finally:
             monitor.close()
-    stages = {k: summary(v, mb) for k, v in runs.items()}
+    stages = {k: summary(v, mb) for k, v in runs.items() if not k.endswith("_idle")}
+    for k in ("dds", "logger"):  # the subscriber's CPU for the messages alone, net of start-up and shut-down
+        net = [r["child_cpu_seconds"] - i["child_cpu_seconds"] for r, i in zip(runs[k], runs[f"{k}_idle"])]
+        stages[k]["idle_child_cpu_seconds"] = statistics.median(i["child_cpu_seconds"] for i in runs[f"{k}_idle"])
+        stages[k]["mb_per_cpu_second_net"] = statistics.median(mb / max(n, 1e-3) for n in net)
+    for k in ("raw_file", "mcap_writer", "bag_writer"):
+        stages[k]["mb_per_cpu_second"] = mb / max(stages[k]["cpu_seconds"], 1e-3)
     out = {"bench": "logger", "cpu_count": os.cpu_count(), "load_average": os.getloadavg()[0],
            "trials": args.trials, "samples": args.samples, "message_bytes": len(data[0]), "payload_mb": mb,
            "compression": args.compression, "repeat": args.repeat, **stages,

@@ -55,10 +55,12 @@ BUILTIN_TYPES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", 
                  "uint32", "int64", "uint64", "string", "wstring"}
 MCAP_MAGIC = b"\x89MCAP0\r\n"  # MCAP spec: the first (and last) 8 bytes of a file
 COMPRESSION = ("zstd", "lz4", "none")
-# zstd level 1, 4 MiB window, long-distance matching: the reference and input repeat from trial
-# to trial, so Trial data compresses as well as at the library's level 3 (ratio 0.48 vs 0.48 on
-# 100 000-sample trials with noisy outputs) at about twice the speed. Standard zstd frames.
-ZSTD_PARAMS = zstandard.ZstdCompressionParameters.from_level(1, window_log=22, enable_ldm=True)
+# zstd level -1, 4 MiB window, long-distance matching: the reference and input repeat from trial
+# to trial, and LDM finds them. Measured on 2-trial chunks of 100 000-sample Trials with noisy
+# outputs (bench_logger's data): 490 MB per CPU second at ratio 0.52, against 320 at 0.48 for
+# level 1 with LDM and 370 at 0.69 for level 1 without; the logger's throughput target comes
+# first. Standard zstd frames: every reader decodes them.
+ZSTD_PARAMS = zstandard.ZstdCompressionParameters.from_level(-1, window_log=22, enable_ldm=True)
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length, channel, sequence, log, publish
 _CHUNK_HEADER = struct.Struct("<BQQQQI")  # MCAP Chunk record: opcode, length, start, end, uncompressed size, crc
 

@@ -48,3 +48,16 @@ def test_a_setup_refuses_a_non_numeric_option_by_name():
         setup.make_law("prior-art", setup.default_reference(), {"gamma1": "fast"})
 
 
+
+
+def test_built_in_plants_carry_their_units():
+    from sim_plants.registry import plant_units
+
+    assert plant_units("printhead") == {"input": "V", "output": "m"}
+    assert plant_units("ejet") == {"input": "V^2", "output": "m^3"}
+    assert plant_units("inkjet") == {"input": "V", "output": "m/s"}
+    assert plant_units("murd-x") == plant_units("murd") == {"input": "m", "output": "m"}
+    assert plant_units("lag") == {} and plant_units("a-device") == {}
+    from sim_plants.experiment import run_experiment
+
+    assert run_experiment("inkjet", "none", 1)["units"] == {"input": "V", "output": "m/s"}

@@ -16,6 +16,7 @@ from ilc_core.metrics import trial_metrics
 from ilc_core.supervisor import STATE_DIVERGING, STATE_HELD
 from ilc_nodes.bag import deserializer, read_bag
 from ilc_nodes.plots import Series
+from sim_plants.registry import plant_units
 
 TRIAL = "ilc_msgs/msg/Trial"
 STATUS = "ilc_msgs/msg/LearningStatus"
@@ -150,6 +151,8 @@ def plot(path, output, trials: list[int] | None = None, topic: str | None = None
     fig, axes = plt.subplots(4, 1, figsize=(9, 12.5), constrained_layout=True)
     plants = sorted({data["trials"][t][0].plant for t in topics})
     draw_nrmse(axes[0], [trial_series(t, data) for t in topics], f"error norm vs trial ({', '.join(plants)})")
+    units = plant_units(main[0].plant)
+    out_unit, in_unit = (f" [{units[k]}]" if k in units else "" for k in ("output", "input"))
     by_trial = {int(m.trial): m for m in main}
     r0 = signals(by_trial[chosen[0]])[0]
     t_axis = np.arange(r0.size) * main[0].sample_time
@@ -159,11 +162,11 @@ def plot(path, output, trials: list[int] | None = None, topic: str | None = None
         axes[1].plot(t_axis, y, lw=1, label=f"output y, trial {k}")
         axes[2].plot(t_axis, r - y, lw=1, label=f"error r - y, trial {k}")
         axes[3].plot(t_axis, u, lw=1, label=f"input u, trial {k}")
-    axes[1].set_ylabel("output")
+    axes[1].set_ylabel("output" + out_unit)
     axes[1].set_title(f"output overlays ({topics[0]})")
-    axes[2].set_ylabel("tracking error")
+    axes[2].set_ylabel("tracking error" + out_unit)
     axes[2].set_title("tracking error overlays")
-    axes[3].set_ylabel("input")
+    axes[3].set_ylabel("input" + in_unit)
     axes[3].set_xlabel("time in trial [s]")
     axes[3].set_title("applied input overlays")
     for a in axes[1:]:

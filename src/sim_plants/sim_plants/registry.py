@@ -27,10 +27,21 @@ def plant_names() -> list[str]:
     return sorted(PLANTS)
 
 
-def get_setup(name: str) -> PlantSetup:
+def setup_class(name: str) -> type[PlantSetup]:
     try:
         target = PLANTS[name]
     except KeyError:
         raise KeyError(f"unknown plant {name!r}; known plants: {', '.join(plant_names())}") from None
     module, attr = target.split(":")
-    return getattr(importlib.import_module(module), attr)()
+    return getattr(importlib.import_module(module), attr)
+
+
+def get_setup(name: str) -> PlantSetup:
+    return setup_class(name)()
+
+
+def plant_units(name: str) -> dict[str, str]:
+    """{"input": ..., "output": ...} of a built-in plant; {} for a name that is not one (a device, a file)."""
+    if name not in PLANTS:
+        return {}
+    return {k: v for k, v in setup_class(name).units.items() if v}

@@ -48,13 +48,10 @@ def domain_id() -> int:
 
 
 def output_unit(plant: str) -> str:
-    """The plant's output unit when it is a built-in plant ('' when unknown)."""
-    try:
-        from sim_plants.registry import get_setup
+    """The plant's output unit when it is a built-in plant ('' when unknown: the status does not carry it)."""
+    from sim_plants.registry import plant_units
 
-        return get_setup(plant).units.get("output", "")
-    except Exception:  # a device or a description file: the status does not carry the unit
-        return ""
+    return plant_units(plant).get("output", "")
 
 
 def row(msg, unit: str) -> dict:

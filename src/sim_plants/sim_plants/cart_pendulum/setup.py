@@ -60,6 +60,7 @@ class CartPendulumPlant(Plant):
 
 class CartPendulumSetup(PlantSetup):
     name = "cart-pendulum"
+    units = {"input": "m", "output": "m"}  # reference adjustment (4.56), tip position
     laws = ("ililc", "gradient", "newton", "stable-inversion", "feedback")
     law_options = LAW_OPTIONS
     default_law = "ililc"

@@ -112,6 +112,7 @@ class EjetNoLearningLaw(_StartFromPulse, NoLearningLaw):
 
 class EjetSetup(PlantSetup):
     name = "ejet"
+    units = {"input": "V^2", "output": "m^3"}  # u = V^2 - V_l^2 (eq. 2.57), volume outside the nozzle
     laws = ("newton", "ililc", "gradient", "none")
     law_options = {"none": {},
                    "newton": {"step": f"step length alpha of damped Newton ILC [-]; default {LEARN['newton_step']}"},

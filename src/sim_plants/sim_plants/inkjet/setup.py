@@ -57,6 +57,7 @@ class InkjetPlant(Plant):
 
 class InkjetSetup(PlantSetup):
     name = "inkjet"
+    units = {"input": "V", "output": "m/s"}  # piezo voltage, meniscus velocity
     laws = ("none", "norm-optimal")
     law_options = {"none": {}, "norm-optimal": {
         "weight_error": f"q_e, weight of ||e||^2 [1/(m/s)^2]; default {SETUP['laws']['weight_error']:g}",

@@ -119,6 +119,7 @@ def axis_truth(axis: str, reference, seed: int = 0, model_error: float | None = 
 class MurdAxisSetup(PlantSetup):
     """One mu-RD axis (surrogate, see params.yaml)."""
 
+    units = {"input": "m", "output": "m"}  # position command offset, measured axis position
     axis = "x"
     laws = LAWS
     law_options = LAW_OPTIONS
@@ -152,6 +153,7 @@ class MurdSetup(PlantSetup):
     """All three axes, each with its own law instance; rows add per-axis metrics and the contour error."""
 
     name = "murd"
+    units = {"input": "m", "output": "m"}  # position command offset, measured axis position
     laws = LAWS
     law_options = LAW_OPTIONS
     default_law = "adaptive-q"

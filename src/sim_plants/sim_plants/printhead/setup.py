@@ -74,6 +74,7 @@ class PrintheadPlant(Plant):
 
 class PrintheadSetup(PlantSetup):
     name = "printhead"
+    units = {"input": "V", "output": "m"}  # motor voltage, printhead position
     laws = ("ililc", "gradient", "ptype", "stable-inversion", "feedback", "newton")
     law_options = LAW_OPTIONS
     default_law = "ililc"

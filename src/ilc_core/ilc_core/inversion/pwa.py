@@ -27,11 +27,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
+from ilc_core.hybrid import logical_state, selector
 from ilc_core.inversion.decouple import InversionError, dichotomy
 from ilc_core.law import as_trial_vector
+from ilc_core.nonlinear.compiled import COMPILE_FROM, BufferedFunction, compiled
 from ilc_core.nonlinear.lifted import LiftedMap
 from ilc_core.nonlinear.lifting import Lifting
 
@@ -176,6 +179,7 @@ class PWAModel:
     signatures: tuple
     G: np.ndarray | None = None
     _table: dict = field(init=False, repr=False)
+    _simulator: object = field(init=False, repr=False, default=None)
 
     def __post_init__(self):
         self.A = np.asarray(self.A, dtype=np.float64)
@@ -218,7 +222,8 @@ class PWAModel:
         for sig, q in self._table.items():
             self._code[int("".join(map(str, sig)) or "0", 2)] = q
         self._weights = 2 ** np.arange(p - 1, -1, -1)
-        self._scanner = _SwitchedScanner(self.A)
+        self._F_steps = np.ascontiguousarray(self.F.transpose(1, 0, 2).reshape(-1, nq * n))  # row k: F_{q,k}, q-major
+        self._simulator = None
 
     @property
     def n_locations(self) -> int:
@@ -254,29 +259,41 @@ class PWAModel:
         return q
 
     def simulate(self, u, x0=None):
-        """States x_0..x_K, outputs y_0..y_K and locations q_0..q_{K-1} for the input u_0..u_{K-1}."""
+        """States x_0..x_K, outputs y_0..y_K and locations q_0..q_{K-1} for the input u_0..u_{K-1}.
+
+        One pass of the closed-form step (eq. 5.2-5.5 as Thm 3.1's selector sum, ilc_core.hybrid),
+        compiled to C for K >= COMPILE_FROM where a compiler is found (the CasADi VM otherwise).
+        """
         u = as_trial_vector("PWA model input", u, self.steps)
-        K = self.steps
-        x = np.zeros((K + 1, self.n_states))
-        if x0 is not None:
-            x[0] = x0
-        q = np.empty(K, dtype=np.int64)
-        # optimistic runs: assume the current location holds, scan a chunk, keep it up to the
-        # first state whose location differs (the chunk doubles while no switch occurs)
-        k, chunk = 0, 4 * _BLOCK
-        while k < K:
-            loc = self.location(x[k])
-            end = min(K, k + chunk)
-            kern = self._scanner.kernel(loc) if end - k >= _BLOCK else None
-            xs = lti_scan(self.A[loc], self.B[loc] * u[k:end, None] + self.F[loc, k:end], x[k], kern)
-            later = self.locations_of(xs[1 : end - k]) if end - k > 1 else np.empty(0, dtype=np.int64)
-            moved = np.flatnonzero(later != loc)
-            stop = k + 1 + int(moved[0]) if moved.size else end
-            x[k + 1 : stop + 1] = xs[1 : stop - k + 1]
-            q[k:stop] = loc
-            chunk = chunk * 2 if not moved.size else 4 * _BLOCK
-            k = stop
+        x0 = np.zeros(self.n_states) if x0 is None else np.asarray(x0, dtype=np.float64).ravel()
+        if self._simulator is None:
+            self._simulator = BufferedFunction(_closed_form_simulator(self))
+        X, loc = self._simulator(x0, u, self._F_steps)
+        x = np.vstack([x0[None, :], X.reshape(self.steps, self.n_states)])
+        q = np.rint(loc).astype(np.int64)
+        bad = np.flatnonzero(q < 0)
+        if bad.size:
+            sig = tuple(int(d) for d in (self.P @ x[bad[0]] - self.beta) >= 0.0)
+            raise PWAInverseError(f"PWA model: signature {sig} at k={bad[0]} belongs to no location (eq. 5.4)")
         return x, x @ self.C + self.G, q
+
+
+def _closed_form_simulator(model: PWAModel) -> ca.Function:
+    """(x_0, u (1, K), F (Q n, K)) -> (x_1..x_K (n, K), q_0..q_{K-1} (1, K)); q = -1 where no location holds.
+
+    Column k of F is F_{q,k} stacked over q (``PWAModel._F_steps`` holds it row-wise, CasADi's order).
+    """
+    n, nq = model.n_states, model.n_locations
+    x, u, f = ca.SX.sym("x", n), ca.SX.sym("u"), ca.SX.sym("f", nq * n)
+    delta = logical_state(model.P, model.beta, x)                          # eq. 5.5, H(0) = 1
+    sigs = [[list(s) for s in model.signatures[q]] for q in range(nq)]
+    K_q = [selector(delta, s) if s else ca.SX(0) for s in sigs]            # eq. 5.4
+    x_next = sum((ca.mtimes(ca.DM(model.A[q]), x) + ca.DM(model.B[q]) * u + f[q * n:(q + 1) * n]) * K_q[q]
+                 for q in range(nq))                                       # eq. 5.2-5.3
+    loc = sum((q + 1) * K_q[q] for q in range(nq)) - 1
+    sim = ca.Function("pwa_step", [x, u, f], [x_next, loc]).mapaccum("pwa_simulate", model.steps)
+    fast = compiled(sim) if model.steps >= COMPILE_FROM else None
+    return sim if fast is None else fast
 
 
 class PWALiftedModel(LiftedMap):

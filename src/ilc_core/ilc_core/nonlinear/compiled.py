@@ -1,4 +1,6 @@
-"""CasADi functions as compiled C code: the same expression graph, run without the virtual machine.
+"""CasADi functions as compiled C code, and called on numpy buffers without conversion.
+
+``compiled(f)``: the same expression graph, run without the virtual machine.
 
 ``compiled(f)`` generates C for ``f`` (casadi.CodeGenerator), compiles it into a shared library
 with the system C compiler and loads it back (casadi.external). The arithmetic is the graph's
@@ -9,6 +11,10 @@ loads the library instead of compiling it again.
 
 Where no compiler is found, compilation fails, or ``ILC_COMPILE=0`` is set, ``compiled``
 returns None and callers keep evaluating ``f`` in the CasADi virtual machine (the fallback).
+
+``BufferedFunction(f)``: calls f (compiled or not) through casadi.FunctionBuffer on numpy arrays.
+Converting numpy arrays to and from casadi.DM costs ~0.1 us per element (measured: 1.3 ms of a
+1.4 ms PWA simulation of 999 steps, whose compiled evaluation takes 23 us).
 Environment: ``CC`` (compiler, default ``cc``), ``ILC_COMPILE`` (``0`` disables),
 ``ILC_CACHE_DIR`` (default ``$XDG_CACHE_HOME/ilc-ros`` or ``~/.cache/ilc-ros``).
 """
@@ -23,7 +29,9 @@ import subprocess
 import tempfile
 
 import casadi as ca
+import numpy as np
 
+COMPILE_FROM = 500  # trial length from which per-trial functions are compiled (below, the VM is fast enough)
 FLAGS = ("-O1", "-fPIC", "-shared")  # -O1: measured 4.9 s vs 5.9 s (-O2) to compile at M = 1e5, same speed
 
 
@@ -81,3 +89,35 @@ def compiled(f: ca.Function) -> ca.Function | None:
         return ca.external(f.name(), str(target))
     except (OSError, RuntimeError, subprocess.SubprocessError):
         return None
+
+
+class BufferedFunction:
+    """``f`` evaluated on numpy arrays through casadi.FunctionBuffer (no DM conversion).
+
+    Arguments are passed as arrays holding each input's entries in CasADi's column-major order
+    (a vector as is; an (n, K) matrix as the C-ordered (K, n) array); every output comes back
+    as a new 1-D array of its entries in the same order. Only for functions with dense outputs.
+    """
+
+    def __init__(self, f: ca.Function):
+        if not all(f.sparsity_out(i).is_dense() for i in range(f.n_out())):
+            raise ValueError(f"{f.name()}: buffered evaluation needs dense outputs")
+        self.function = f
+        self._buffer, self._evaluate = f.buffer()
+        self._sizes = [f.nnz_in(i) for i in range(f.n_in())]
+        self._out = [np.empty(f.nnz_out(i)) for i in range(f.n_out())]
+        for i, out in enumerate(self._out):
+            self._buffer.set_res(i, memoryview(out))
+
+    def __call__(self, *args) -> tuple[np.ndarray, ...]:
+        held = []
+        for i, (arg, size) in enumerate(zip(args, self._sizes)):
+            arr = np.ascontiguousarray(arg, dtype=np.float64).reshape(-1)
+            if arr.size != size:
+                raise ValueError(f"{self.function.name()}: input {i} has {arr.size} entries, expected {size}")
+            held.append(arr)  # kept alive until the evaluation has read it
+            self._buffer.set_arg(i, memoryview(arr))
+        self._evaluate()
+        if self._buffer.ret() != 0:
+            raise RuntimeError(f"{self.function.name()}: evaluation failed (status {self._buffer.ret()})")
+        return tuple(out.copy() for out in self._out)

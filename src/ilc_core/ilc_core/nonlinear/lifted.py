@@ -12,10 +12,8 @@ import casadi as ca
 import numpy as np
 
 from ilc_core.law import LawError, as_trial_vector
-from ilc_core.nonlinear.compiled import compiled
+from ilc_core.nonlinear.compiled import COMPILE_FROM, compiled
 from ilc_core.nonlinear.lifting import Lifting
-
-COMPILE_FROM = 500  # lifted length from which CasadiLiftedMap compiles its functions (below: SX is fast enough)
 
 
 def as_sx(f: ca.Function) -> ca.Function:

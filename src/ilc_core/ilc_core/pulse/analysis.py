@@ -26,12 +26,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import cvxpy as cp
 import numpy as np
+import scipy.sparse as sp
 from scipy.linalg import solve_discrete_lyapunov
 
 from ilc_core.pulse.h2 import spectral_radius
-from ilc_core.pulse.sdp import SolveError, psd, solve
+from ilc_core.pulse.sdp import SolveError, solve_conic
 
 LMI_MARGIN = 1e-12   # smallest eigenvalue of each M_i relative to its norm: ~100x the rounding of eigvalsh at n = 49
 EPS = (1e-7, 1e-5)   # M_i >= eps I imposed in whitened units; the second eps if the first point does not verify
@@ -110,30 +110,93 @@ def robust_h2(A, B, C, rate: float = 1.0, what: str = "analysis") -> Bound:
     n = Cw.size
     why = ""
     for eps in EPS:
-        La, Lb, Lc, Ld = cp.Variable((n, n)), cp.Variable((n, 1)), cp.Variable((1, n)), cp.Variable((1, 1))
-        W = cp.Variable()
-        P = [cp.Variable((n, n), symmetric=True) for _ in Aw]
-        cons = []
-        for Ai, Bi, Pi in zip(Aw, Bw, P):
-            Bi = Bi.reshape(-1, 1)
-            r21 = -(La @ Ai.T + Lb @ Bi.T)
-            r31 = -(Lc @ Ai.T + Ld @ Bi.T)
-            cons.append(psd(cp.bmat([[Pi, r21.T, r31.T], [r21, La + La.T - Pi, (Lc + Lb.T).T],
-                                     [r31, Lc + Lb.T, Ld + Ld.T - 1]]), eps))
-            cons.append(W >= Cw @ Pi @ Cw)
+        A_lmi, b_lmi, c_lmi = _conic_data(Aw, Bw, Cw, eps)
         try:
-            status, solver, _ = solve(cp.Problem(cp.Minimize(W), cons), what)
+            x, status, solver, _ = solve_conic(A_lmi, b_lmi, c_lmi, len(Aw), [2 * n + 1] * len(Aw), what)
         except SolveError as exc:
             why = str(exc)
             continue
-        Pv = [(Pi.value + Pi.value.T) / 2 for Pi in P]
-        mats = _matrices(Aw, Bw, Pv, La.value, Lb.value.ravel(), Lc.value.ravel(), float(Ld.value.item()))
-        margin = min(np.linalg.eigvalsh(M)[0] / np.linalg.norm(M, 2) for M in mats)
+        Pv, La, Lb, Lc, Ld = _unpack(x, len(Aw), n)
+        margin = min(np.linalg.eigvalsh(M)[0] / np.linalg.norm(M, 2) for M in _matrices(Aw, Bw, Pv, La, Lb, Lc, Ld))
         if margin > LMI_MARGIN:
             value = scale * max(float(Cw @ Pi @ Cw) for Pi in Pv)
             return Bound(value, float(margin), status, solver, time.perf_counter() - t0)
         why = f"the {solver} point ({status}) has LMI margin {margin:.2g} <= {LMI_MARGIN:g}"
     raise CertificateError(f"{what}: no strictly feasible point ({why})")
+
+
+def _layout(V: int, n: int):
+    """Variable offsets of x = [W, svec-free lower triangles of P_1..P_V, La (row-major), Lb, Lc, Ld]."""
+    tri = n * (n + 1) // 2
+    P0 = 1
+    La0 = P0 + V * tri
+    Lb0 = La0 + n * n
+    Lc0 = Lb0 + n
+    return P0, La0, Lb0, Lc0, Lc0 + n, Lc0 + n + 1
+
+
+def _conic_data(A, B, C, eps: float):
+    """The LMI problem of robust_h2 in SCS's layout (ipm.py): min W s.t. W - C P_i C' >= 0 (V rows) and
+    M_i(P_i, L) - eps I in S^(2n+1)_+ (module doc, eq. 27) as s = b - A x. Entries of M_i are listed in its lower
+    triangle as (row, column, variable, coefficient); svec scales off-diagonals by sqrt 2."""
+    V, n = A.shape[0], A.shape[1]
+    N = 2 * n + 1
+    P0, La0, Lb0, Lc0, Ld0, m = _layout(V, n)
+    pi, pj = np.tril_indices(n)                       # P entry (p, q), p >= q, variable P0 + tri index
+    p_var = np.arange(pi.size)
+    r, k = np.divmod(np.arange(n * n), n)             # La entry (r, k)
+    eye = np.arange(n)
+    rows, cols, vals = [], [], []
+    for v in range(V):
+        Ai, Bi = A[v], B[v]
+        ent = [  # (row, col, variable, coefficient) with row >= col
+            (pi, pj, P0 + v * pi.size + p_var, np.ones(pi.size)),              # P_i in block 11
+            (n + pi, n + pj, P0 + v * pi.size + p_var, -np.ones(pi.size)),    # -P_i in block 22
+            (np.repeat(n + r, n), np.tile(eye, n * n), np.repeat(La0 + r * n + k, n),
+             -Ai[np.tile(eye, n * n), np.repeat(k, n)]),                      # -(La A_i')[r, c] = -La[r, k] A_i[c, k]
+            (n + np.maximum(r, k), n + np.minimum(r, k), La0 + r * n + k, np.where(r == k, 2.0, 1.0)),  # La + La'
+            (np.repeat(n + eye, n), np.tile(eye, n), np.repeat(Lb0 + eye, n), -np.tile(Bi, n)),  # -(Lb B_i')
+            (np.full(n, 2 * n), n + eye, Lb0 + eye, np.ones(n)),                # Lb' in block 32
+            (np.full(n * n, 2 * n), np.tile(eye, n), np.repeat(Lc0 + eye, n),
+             -Ai[np.tile(eye, n), np.repeat(eye, n)]),                        # -(Lc A_i')[c] = -Lc[k] A_i[c, k]
+            (np.full(n, 2 * n), n + eye, Lc0 + eye, np.ones(n)),                # Lc in block 32
+            (np.full(n, 2 * n), eye, np.full(n, Ld0), -Bi),                     # -(Ld B_i')
+            (np.array([2 * n]), np.array([2 * n]), np.array([Ld0]), np.array([2.0])),  # Ld + Ld'
+        ]
+        a, b_, var, coef = (np.concatenate(part) for part in zip(*ent))
+        svec = b_ * N - b_ * (b_ - 1) // 2 + a - b_
+        weight = np.where(a == b_, 1.0, np.sqrt(2.0))
+        rows.append(V + v * N * (N + 1) // 2 + svec)
+        cols.append(var)
+        vals.append(-weight * coef)                                            # s = b - A x
+        p_scale = np.where(pi == pj, 1.0, 2.0) * C[pi] * C[pj]                 # C P C' over the lower triangle
+        rows.append(np.concatenate([[v], np.full(pi.size, v)]))
+        cols.append(np.concatenate([[0], P0 + v * pi.size + p_var]))
+        vals.append(np.concatenate([[-1.0], p_scale]))                          # s = W - C P_i C'
+    rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    A_lmi = sp.csr_matrix((vals, (rows, cols)), shape=(V + V * N * (N + 1) // 2, m))   # duplicates summed
+    b_lmi = np.zeros(A_lmi.shape[0])
+    const = np.full(N, -eps)
+    const[-1] -= 1.0                                                           # the -1 of Ld + Ld' - 1
+    diag = np.arange(N) * N - np.arange(N) * (np.arange(N) - 1) // 2
+    for v in range(V):
+        b_lmi[V + v * N * (N + 1) // 2 + diag] = const
+    c_lmi = np.zeros(m)
+    c_lmi[0] = 1.0
+    return A_lmi, b_lmi, c_lmi
+
+
+def _unpack(x: np.ndarray, V: int, n: int):
+    """(P_1..P_V, La, Lb, Lc, Ld) from the variables of _conic_data."""
+    P0, La0, Lb0, Lc0, Ld0, _ = _layout(V, n)
+    tri = n * (n + 1) // 2
+    pi, pj = np.tril_indices(n)
+    P = []
+    for v in range(V):
+        Pv = np.zeros((n, n))
+        Pv[pi, pj] = Pv[pj, pi] = x[P0 + v * tri:P0 + (v + 1) * tri]
+        P.append(Pv)
+    return P, x[La0:Lb0].reshape(n, n), x[Lb0:Lc0], x[Lc0:Ld0], float(x[Ld0])
 
 
 def error_systems(F, A_S, B_S, C_S, ref):

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import cvxpy as cp
 import numpy as np
+import scipy.sparse as sp
 
 from ilc_core.pulse import ipm
 
@@ -103,6 +104,46 @@ def solve(problem: cp.Problem, what: str) -> tuple[str, str, float]:
         kind = "infeasible" if status and "infeasible" in status else "failed"
         raise SolveError(f"{what} SDP {kind} (status {status!r} with {solver})", status)
     return status, solver, seconds
+
+
+def solve_conic(A, b: np.ndarray, c: np.ndarray, nonneg: int, psd: list[int], what: str):
+    """min c'x s.t. b - A x in R^nonneg_+ x S^psd_+ (SCS layout, ipm.py's doc) without cvxpy: ipm.py, then
+    Clarabel, then Clarabel at a 1e-3 gap (as solve()); returns (x, status, solver, seconds), SolveError if none."""
+    t0 = time.perf_counter()
+    result = ipm.solve(A, b, c, nonneg, psd)
+    if result.converged:
+        return result.x, result.status, "IPM", time.perf_counter() - t0
+    import clarabel
+
+    order = np.concatenate([np.arange(nonneg)] + _upper_rows(nonneg, psd))
+    cones = [clarabel.NonnegativeConeT(nonneg)] + [clarabel.PSDTriangleConeT(n) for n in psd]
+    A_c, b_c = sp.csc_matrix(sp.csr_matrix(A)[order]), np.asarray(b, dtype=float)[order]
+    status = "not solved"
+    for options, note in ((CLARABEL_OPTIONS, ""), (CLARABEL_RELAXED, " (gap 1e-3)")):
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        for key, value in options.items():
+            setattr(settings, key, value)
+        solution = clarabel.DefaultSolver(sp.csc_matrix((c.size, c.size)), np.asarray(c, dtype=float), A_c, b_c,
+                                          cones, settings).solve()
+        status = str(solution.status)
+        if status in ("Solved", "AlmostSolved"):
+            return (np.asarray(solution.x), ("optimal" if status == "Solved" else "optimal_inaccurate") + note,
+                    "CLARABEL", time.perf_counter() - t0)
+    raise SolveError(f"{what} SDP failed (status {status!r} with CLARABEL; {result.status} with IPM)", status)
+
+
+def _upper_rows(offset: int, psd: list[int]) -> list[np.ndarray]:
+    """Per PSD block, the SCS rows (lower triangle by columns) in Clarabel's order (upper triangle by columns):
+    entry (i, j), i <= j, of the symmetric matrix is SCS's (j, i); both scale off-diagonals by sqrt 2."""
+    out = []
+    for n in psd:
+        i, j = np.triu_indices(n)
+        order = np.lexsort((i, j))                       # by column j, then row i
+        lo_row, lo_col = j[order], i[order]              # the same entry in the lower triangle
+        out.append(offset + lo_col * n - lo_col * (lo_col - 1) // 2 + lo_row - lo_col)
+        offset += n * (n + 1) // 2
+    return out
 
 
 def _solve_ipm(problem: cp.Problem) -> str | None:

@@ -106,3 +106,49 @@ def test_order8_theorem1_on_the_half_size_polytope_is_certified():
     assert r["gamma_upper"] == pytest.approx(14.41, abs=0.005)
     assert cert["synthesis_bound"] == pytest.approx(19.73, abs=0.005)
     assert r["grid_worst_case"] == pytest.approx(13.43, abs=0.005) and r["grid_worst_case"] <= r["gamma_upper"]
+
+
+def _analysis_data(seed: int, n: int = 4, vertices: int = 3):
+    from ilc_core.pulse.analysis import _conic_data
+
+    rng = np.random.default_rng(seed)
+    A0 = rng.standard_normal((n, n))
+    A0 *= 0.9 / np.max(np.abs(np.linalg.eigvals(A0)))
+    A = np.array([A0 * (1 - 0.02 * v) for v in range(vertices)])
+    return _conic_data(A, rng.standard_normal((vertices, n)), rng.standard_normal(n), 1e-7), vertices, 2 * n + 1
+
+
+def test_solve_conic_falls_back_to_clarabel_with_the_same_optimum(monkeypatch):
+    """The analysis LMI data (SCS layout, assembled without cvxpy) solved by the IPM and, with the IPM limited to
+    no iteration, by Clarabel after the row permutation to its triangle order: the same optimal W within the
+    tolerances (IPM gap 2e-4, Clarabel 1e-6), and Clarabel's point satisfies every cone of the SCS data to its
+    feasibility tolerance (1e-6 relative; 10x allowed)."""
+    from ilc_core.pulse.sdp import CLARABEL_OPTIONS, solve_conic
+
+    (A, b, c), V, N = _analysis_data(7)
+    x_ipm, _, solver, _ = solve_conic(A, b, c, V, [N] * V, "test")
+    assert solver == "IPM"
+    monkeypatch.setattr(ipm, "MAX_ITER", 0)
+    x_cl, status, solver, _ = solve_conic(A, b, c, V, [N] * V, "test")
+    assert solver == "CLARABEL" and status.startswith("optimal")
+    assert c @ x_cl == pytest.approx(c @ x_ipm, rel=ipm.TOL_GAP)
+    s = b - A @ x_cl
+    tol = 10 * CLARABEL_OPTIONS["tol_feas"]
+    assert np.all(s[:V] >= -tol * max(1.0, np.max(np.abs(s[:V]))))
+    for k in range(V):
+        blk = ipm._PSDBlock(N, V + k * N * (N + 1) // 2 + np.arange(N * (N + 1) // 2), sp.csr_matrix(A))
+        S = blk.mat(s[blk.rows])
+        assert np.linalg.eigvalsh(S)[0] >= -tol * max(1.0, np.linalg.norm(S, 2))
+
+
+def test_solve_conic_reports_an_infeasible_problem():
+    """t I >= I and t I <= -I: neither solver finds a point; a SolveError naming the problem, no traceback."""
+    from ilc_core.pulse.sdp import SolveError, solve_conic
+
+    n = 3
+    i, j = np.array([(i, j) for j in range(n) for i in range(j, n)]).T
+    diag = (i == j).astype(float)
+    A = sp.csr_matrix(np.r_[-diag, diag][:, None])          # s = [t I - I; -I - t I] (svec)
+    b = np.r_[-diag, -diag]
+    with pytest.raises(SolveError, match="infeasible test SDP|test SDP failed"):
+        solve_conic(A, b, np.array([1.0]), 0, [n, n], "infeasible test")

@@ -91,3 +91,31 @@ def test_replay_republishes_a_log(ros_env, procs, monkeypatch, tmp_path):
         assert p.returncode == 0
     finally:
         mon.close()
+
+
+def test_demo_sigterm_stops_every_node_and_finalises_the_bag(ros_env, tmp_path):
+    import signal
+
+    log = tmp_path / "demo"
+    p = subprocess.Popen([sys.executable, "-m", "ilc_nodes.cli.main", "demo", "--plant", "lag", "--trials", "100000",
+                          "--log", str(log)], env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    first = [p.stdout.readline() for _ in range(3)]  # the demo line, trials 0 and 1
+    assert first[-1].startswith("trial"), first
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 2 and "Traceback" not in err, err
+    assert "demo: stopped" in out and "terminated (SIGTERM)" in err
+    assert "finalised" in (log / "processes" / "trial_logger.log").read_text()
+    info = json.loads(ilc(["log", "info", str(log / "bag"), "--json"], ros_env).stdout)
+    assert info["complete"] and len(info["plants"][0]["trials"]) > 0
+
+
+def test_demo_reports_the_failing_node_s_own_error(ros_env, tmp_path):
+    log = tmp_path / "demo"
+    log.mkdir()
+    (log / "learner_lag.npz").write_bytes(b"not a state file")  # the learner refuses it at start-up
+    p = ilc(["demo", "--plant", "lag", "--trials", "3", "--log", str(log), "--timeout", "60"], ros_env)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert "learner lag exited with status 1" in p.stderr, p.stderr
+    assert "learner_lag.npz" in p.stderr.split("learner lag exited with status 1", 1)[1]  # its own message

@@ -18,7 +18,7 @@ from ilc_core.pulse import budget, cache
 from ilc_core.pulse.request import PulseRequest, PulseRequestError, design_pulse
 from ilc_nodes.graph import node_command, ros_args
 
-WHITE_NOISE = np.random.default_rng(13).standard_normal(300)
+WHITE_NOISE = np.random.default_rng(0).standard_normal(300)  # its order-40 ERA realisation is stable
 WHITE_NOISE[0] = 0.0
 
 

@@ -89,13 +89,18 @@ class PulseServerNode(Node):
 
     def _answer(self, ident: int, pulse_request) -> dict:
         """Answer without a worker slot when no design is needed; else design in a slot, or answer busy."""
+        from ilc_core.pulse import budget
         from ilc_core.pulse import cache as pulse_cache
         from ilc_core.pulse.request import design_pulse, failure
 
-        pulse_request.validate()  # the specific reason at once (PulseRequestError), before any slot is taken
+        resolved = pulse_request.validate()  # the specific reason at once (PulseRequestError), before any slot
         p = self.params
         if p["cache"] and pulse_cache.load(pulse_cache.request_key(pulse_request)) is not None:
             return design_pulse(pulse_request, cache=True)
+        try:
+            budget.check(resolved, p["time_budget"], p["memory_fraction"])
+        except budget.BudgetError as exc:
+            return failure(str(exc), resolved.sample_time)
         if not self._slots.acquire(blocking=False):
             with self._lock:
                 running = self._running

@@ -85,3 +85,19 @@ def test_service_json_equals_offline_json(fields):
     assert set(vars(msg)) == set(srv_response_fields())
     assert response_dict(msg) == response_json(result)
     assert fields["method"] != "fir" or (math.isnan(msg.gamma_upper) and msg.grid_worst_case > 0)
+
+
+def test_oversized_message_fields_refused_before_conversion():
+    """Issue 13 item 13: string and array bounds are checked on the message itself, before anything is copied,
+    and the reason never quotes the oversized value."""
+    cases = [(dict(method="nominal", plant_preset="p" * 1_000_000), "plant_preset has 1000000 characters"),
+             (dict(method="nominal", plant_preset="khalate2012", reference=[0.0] * 200_000),
+              "reference has 200000 samples; at most 100000"),
+             (dict(method="nominal", plant_preset="khalate2012", vertex_count=1000, vertex_numerators=[0.0] * 10,
+                   vertex_denominators=[1.0] * 10), "vertex_count is 1000; at most 16"),
+             (dict(method="nominal", numerator=[0.0] * 30, denominator=[1.0] * 30, sample_time=1e-6),
+              "numerator has 30 coefficients; channel order is at most 20")]
+    for fields, reason in cases:
+        with pytest.raises(PulseRequestError) as info:
+            to_pulse_request(request(**fields))
+        assert reason in str(info.value) and len(str(info.value)) < 200

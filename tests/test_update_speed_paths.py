@@ -114,3 +114,25 @@ def test_pwa_inverse_jvp_equals_the_literal_switched_recursion(printhead_switchi
     v = np.random.default_rng(1).standard_normal(y.size)
     np.testing.assert_array_equal(inv._locations(y), q)  # forward pass only, same locations
     assert _rel(inv.jvp(y, v), _literal_jvp(inv, q, v)) <= 1e-9
+
+
+def test_pwa_simulation_compiled_and_in_the_virtual_machine_agree(monkeypatch, tmp_path):
+    monkeypatch.setenv("ILC_CACHE_DIR", str(tmp_path))
+    r = downsample(PrintheadSetup().default_reference(), 2)
+    u = 3.0 * np.random.default_rng(4).standard_normal(r.size - 1)
+    x, y, q = control_model(r).simulate(u)  # compiled where a compiler is found (K = 999 >= 500)
+    monkeypatch.setenv("ILC_COMPILE", "0")
+    x0, y0, q0 = control_model(r).simulate(u)
+    np.testing.assert_array_equal(q, q0)
+    assert np.count_nonzero(np.diff(q)) >= 2
+    assert _rel(x, x0) <= 1e-12 and _rel(y, y0) <= 1e-12
+
+
+def test_buffered_call_names_a_wrongly_sized_input():
+    import casadi as ca
+
+    x = ca.SX.sym("x", 3)
+    f = comp.BufferedFunction(ca.Function("twice", [x], [2 * x]))
+    np.testing.assert_array_equal(f(np.arange(3.0))[0], [0.0, 2.0, 4.0])
+    with pytest.raises(ValueError, match="twice: input 0 has 2 entries, expected 3"):
+        f(np.zeros(2))

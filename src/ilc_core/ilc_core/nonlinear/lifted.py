@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 from ilc_core.law import LawError, as_trial_vector
-from ilc_core.nonlinear.compiled import COMPILE_FROM, compiled
+from ilc_core.nonlinear.compiled import COMPILE_FROM, BufferedFunction, compiled
 from ilc_core.nonlinear.lifting import Lifting
 
 
@@ -136,24 +136,32 @@ class CasadiLiftedMap(LiftedMap):
                            "jvp": ca.Function("jvp", [arg, v], [ca.jtimes(out, arg, v)]),
                            "vjp": ca.Function("vjp", [arg, v], [ca.jtimes(out, arg, v, True)])}
         self.backends: dict[str, str] = {}
+        self._callers: dict = {}
         self._jac = None
 
     def _call(self, key: str, *args):
-        """Evaluate the function ``key``; on its first use compile it (large maps) or expand it to SX (small)."""
+        """Evaluate the function ``key`` on 1-D arrays; one output comes back as an array, several as a tuple.
+
+        On its first use the function is compiled (large maps) or expanded to SX (small ones).
+        """
         if key not in self.backends:
             self._prepare(key)
-        return self._functions[key](*args)
+        out = self._callers[key](*args)
+        return out[0] if isinstance(out, tuple) and len(out) == 1 else out
 
     def _prepare(self, key: str) -> None:
         f = self._functions[key]
         fast = compiled(f) if self._compile else None
         if fast is not None:
-            self._functions[key], self.backends[key] = fast, "compiled"
+            self._functions[key] = f = fast
+            self.backends[key] = "compiled"
         elif self._expand:
             self._functions[key] = f = as_sx(f)
             self.backends[key] = "sx" if f.is_a("SXFunction") else "mx"
         else:
             self.backends[key] = "mx"
+        dense = all(f.sparsity_out(i).is_dense() for i in range(f.n_out()))
+        self._callers[key] = BufferedFunction(f) if dense else f  # buffers: no DM conversion of M-vectors
 
     def _value(self, x):
         return np.asarray(self._call("value", x)).ravel()

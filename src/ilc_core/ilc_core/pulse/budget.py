@@ -195,7 +195,8 @@ def _size(n: float) -> str:
 
 # ---- the worker process ---------------------------------------------------------------------------------------
 
-PRELOAD = ("numpy", "scipy.linalg", "cvxpy", "ilc_core.pulse.design", "ilc_core.pulse.sdp", "ilc_core.pulse.request")
+PRELOAD = ("numpy", "scipy.linalg", "cvxpy", "ilc_core.pulse.request", "ilc_core.pulse.design", "ilc_core.pulse.sdp",
+           "ilc_core.pulse.analysis", "ilc_core.pulse.lmi_common", "ilc_core.pulse.lmi_pdlf", "ilc_core.pulse.fir")
 _context = None
 
 

@@ -59,12 +59,13 @@ def test_compiled_library_is_cached_on_disk(tmp_path, monkeypatch):
     r, first = _cart_inverse()
     y_l, v = _cart_point(r)
     first.jvp(y_l, v)
-    libs = sorted(tmp_path.glob("*.so"))
+    libs = sorted((tmp_path / "learner").glob("*.so"))
     assert len(libs) == 1 and libs[0].name.startswith("jvp_g-")
     stamp = libs[0].stat().st_mtime_ns
     _, second = _cart_inverse()
     np.testing.assert_array_equal(second.jvp(y_l, v), first.jvp(y_l, v))
-    assert sorted(tmp_path.glob("*.so")) == libs and libs[0].stat().st_mtime_ns == stamp  # loaded, not rebuilt
+    assert sorted((tmp_path / "learner").glob("*.so")) == libs  # loaded, not rebuilt
+    assert libs[0].stat().st_mtime_ns == stamp
 
 
 def test_a_failing_compiler_falls_back_to_the_virtual_machine(tmp_path, monkeypatch):
@@ -73,7 +74,7 @@ def test_a_failing_compiler_falls_back_to_the_virtual_machine(tmp_path, monkeypa
     r, inv = _cart_inverse()
     y_l, v = _cart_point(r)
     jv = inv.jvp(y_l, v)
-    assert inv.backends["jvp_g"] == "sx" and not list(tmp_path.glob("*.so"))
+    assert inv.backends["jvp_g"] == "sx" and not list(tmp_path.glob("**/*.so"))
     monkeypatch.setenv("ILC_COMPILE", "0")
     assert comp.compiler() is None
     _, plain = _cart_inverse()

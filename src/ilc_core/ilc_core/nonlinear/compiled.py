@@ -1,13 +1,12 @@
 """CasADi functions as compiled C code, and called on numpy buffers without conversion.
 
-``compiled(f)``: the same expression graph, run without the virtual machine.
-
-``compiled(f)`` generates C for ``f`` (casadi.CodeGenerator), compiles it into a shared library
-with the system C compiler and loads it back (casadi.external). The arithmetic is the graph's
-own, operation by operation, so results equal the virtual machine's to rounding (measured:
-bit-identical on the cart-pendulum inverse). Libraries are cached on disk under the SHA-256 of
-their C source, so a second process (a restarted learner, the next run of a Monte Carlo study)
-loads the library instead of compiling it again.
+``compiled(f)``: the same expression graph, run without the virtual machine. It generates C for
+``f`` (casadi.CodeGenerator), compiles it into a shared library with the system C compiler and
+loads it back (casadi.external). The arithmetic is the graph's own, operation by operation, so
+results equal the virtual machine's to rounding (measured: bit-identical on the cart-pendulum
+inverse). Libraries are cached on disk under the SHA-256 of their C source, so a second process
+(a restarted learner, the next run of a Monte Carlo study) loads the library instead of
+compiling it again.
 
 Where no compiler is found, compilation fails, or ``ILC_COMPILE=0`` is set, ``compiled``
 returns None and callers keep evaluating ``f`` in the CasADi virtual machine (the fallback).
@@ -15,8 +14,9 @@ returns None and callers keep evaluating ``f`` in the CasADi virtual machine (th
 ``BufferedFunction(f)``: calls f (compiled or not) through casadi.FunctionBuffer on numpy arrays.
 Converting numpy arrays to and from casadi.DM costs ~0.1 us per element (measured: 1.3 ms of a
 1.4 ms PWA simulation of 999 steps, whose compiled evaluation takes 23 us).
-Environment: ``CC`` (compiler, default ``cc``), ``ILC_COMPILE`` (``0`` disables),
-``ILC_CACHE_DIR`` (default ``$XDG_CACHE_HOME/ilc-ros`` or ``~/.cache/ilc-ros``).
+
+Environment: ``CC`` (compiler, default ``cc``), ``ILC_COMPILE`` (``0`` disables), ``ILC_CACHE_DIR``
+(libraries in its learner/ folder, see :mod:`ilc_core.cache_dir`).
 """
 
 from __future__ import annotations
@@ -31,8 +31,11 @@ import tempfile
 import casadi as ca
 import numpy as np
 
+from ilc_core.cache_dir import cache_dir
+
 COMPILE_FROM = 500  # trial length from which per-trial functions are compiled (below, the VM is fast enough)
-FLAGS = ("-O1", "-fPIC", "-shared")  # -O1: measured 4.9 s vs 5.9 s (-O2) to compile at M = 1e5, same speed
+# -O1: measured 4.9 s vs 5.9 s (-O2) to compile at M = 1e5, same speed; no FMA contraction: the VM's rounding
+FLAGS = ("-O1", "-fPIC", "-shared", "-ffp-contract=off")
 
 
 def compiler() -> str | None:
@@ -42,21 +45,16 @@ def compiler() -> str | None:
     return shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
 
 
-def cache_dir() -> pathlib.Path:
-    """Folder of the compiled libraries (``ILC_CACHE_DIR``, else the user's cache folder)."""
-    if os.environ.get("ILC_CACHE_DIR"):
-        return pathlib.Path(os.environ["ILC_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or pathlib.Path.home() / ".cache"
-    return pathlib.Path(base) / "ilc-ros" / "casadi"
+def learner_cache_dir() -> pathlib.Path:
+    """Folder of the compiled learner functions: the learner/ folder of :func:`ilc_core.cache_dir.cache_dir`."""
+    return cache_dir("learner")
 
 
 def _source(f: ca.Function) -> str:
-    """C source of ``f`` (one file, no header), generated in a temporary folder."""
-    with tempfile.TemporaryDirectory() as tmp:
-        gen = ca.CodeGenerator("f.c", {"with_header": False})
-        gen.add(f)
-        gen.generate(tmp + os.sep)
-        return pathlib.Path(tmp, "f.c").read_text()
+    """C source of ``f`` (one file, no header)."""
+    gen = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+    gen.add(f)
+    return gen.dump()
 
 
 def _build(cc: str, source: str, target: pathlib.Path) -> None:
@@ -65,7 +63,7 @@ def _build(cc: str, source: str, target: pathlib.Path) -> None:
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         src, lib = pathlib.Path(tmp, "f.c"), pathlib.Path(tmp, "f.so")
         src.write_text(source)
-        subprocess.run([cc, *FLAGS, str(src), "-o", str(lib)], check=True, capture_output=True, timeout=900)
+        subprocess.run([cc, *FLAGS, str(src), "-o", str(lib), "-lm"], check=True, capture_output=True, timeout=900)
         os.replace(lib, target)
 
 
@@ -83,7 +81,7 @@ def compiled(f: ca.Function) -> ca.Function | None:
     try:
         source = _source(f)
         key = hashlib.sha256("\0".join([ca.__version__, cc, *FLAGS, source]).encode()).hexdigest()[:32]
-        target = cache_dir() / f"{f.name()}-{key}.so"
+        target = learner_cache_dir() / f"{f.name()}-{key}.so"
         if not target.exists():
             _build(cc, source, target)
         return ca.external(f.name(), str(target))

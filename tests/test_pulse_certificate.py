@@ -199,3 +199,33 @@ def test_tail_filter_continues_the_cut_response():
     np.testing.assert_allclose(truncate(*tail_filter((A_F, B_F, C_F, D_F), K), 40).samples, full[K:], rtol=1e-12)
     A, B, C = cascade_systems((A_F, B_F, C_F, D_F), np.array([[[0.5]]]), np.array([[2.0]]), np.array([1.0]))
     assert A.shape == (1, 3, 3) and C.tolist() == [0.0, 0.0, 1.0]
+
+
+def test_theorem2_synthesis_point_certifies_its_filter():
+    """(21) is the analysis LMI (27) of the recovered filter with the structured slack (lmi_pdlf.analysis_point):
+    on the order-2 design its M_i pass the strict check in numpy, so robust_h2 returns it without an SDP, at the
+    synthesis bound (max C P_i C', just below W) and within 1e-4 of a fresh analysis (which solves with
+    eps = 1e-7 at a 2e-4 gap); the exact vertex costs of the filter lie below it. A start that violates the
+    LMIs (P_i halved) is not used."""
+    from ilc_core.pulse.analysis import error_systems
+    from ilc_core.pulse.design import reference_for, synthesise
+    from ilc_core.pulse.model import build_model
+    from ilc_core.pulse.request import PulseRequest
+
+    req = PulseRequest(method="robust-pdlf", plant_preset="khalate2012", reference_order=2).validate()
+    model = build_model(req.numerator, req.denominator, req.vertex_numerators, req.vertex_denominators,
+                        reference_for(req))
+    sol = synthesise("robust-pdlf", model)
+    A, B, C = error_systems((sol.A, sol.B, sol.C, sol.D), model.A_S, model.B_S, model.C_S,
+                            (model.A_R, model.B_R, model.C_R))
+    start = sol.raw["analysis_point"]
+    reused = robust_h2(A, B, C, start=start)
+    assert reused.solver == "synthesis" and reused.margin > LMI_MARGIN
+    assert reused.value <= sol.gamma and reused.value == pytest.approx(sol.gamma, rel=1e-6)  # max C P_i C' <= W
+    fresh = robust_h2(A, B, C)
+    assert fresh.solver != "synthesis" and reused.value == pytest.approx(fresh.value, rel=1e-4)
+    exact = [C @ solve_discrete_lyapunov(Ai, np.outer(Bi, Bi)) @ C for Ai, Bi in zip(A, B)]
+    assert max(exact) <= reused.value
+    P, La, Lb, Lc, Ld = start
+    broken = robust_h2(A, B, C, start=([Pi / 2 for Pi in P], La, Lb, Lc, Ld))
+    assert broken.solver != "synthesis" and broken.value == pytest.approx(fresh.value, rel=1e-9)

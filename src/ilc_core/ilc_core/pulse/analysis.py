@@ -92,10 +92,12 @@ def _matrices(A, B, P, La, Lb, Lc, Ld) -> list[np.ndarray]:
     return out
 
 
-def robust_h2(A, B, C, rate: float = 1.0, what: str = "analysis") -> Bound:
+def robust_h2(A, B, C, rate: float = 1.0, what: str = "analysis", start=None) -> Bound:
     """Certified bound of sum_{k>=1} rate^(-2(k-1)) e(k)^2 over the polytope of (A_i, B_i), C constant.
 
-    A (V, n, n), B (V, n), C (n,). CertificateError when no strictly feasible point is found."""
+    A (V, n, n), B (V, n), C (n,). ``start``: a candidate point (P_i list, La, Lb, Lc, Ld) of the LMI at rate 1 in
+    these coordinates (e.g. Theorem 2's synthesis point, lmi_pdlf.analysis_point); if its M_i pass the strict
+    check it is the certificate and no SDP is solved. CertificateError when no strictly feasible point is found."""
     t0 = time.perf_counter()
     Ar = np.asarray(A, dtype=float) / rate
     B, C = np.asarray(B, dtype=float), np.asarray(C, dtype=float)
@@ -103,6 +105,12 @@ def robust_h2(A, B, C, rate: float = 1.0, what: str = "analysis") -> Bound:
         raise CertificateError(f"{what}: a vertex is not stable at rate {rate:.6g}")
     if not np.any(B) or not np.any(C):
         return Bound(0.0, np.inf, "zero output", "", time.perf_counter() - t0)  # e = 0 exactly
+    if start is not None and rate == 1.0:
+        P, La, Lb, Lc, Ld = start
+        margin = min(np.linalg.eigvalsh(M)[0] / np.linalg.norm(M, 2) for M in _matrices(Ar, B, P, La, Lb, Lc, Ld))
+        if margin > LMI_MARGIN:
+            value = max(float(C @ Pi @ C) for Pi in P)
+            return Bound(value, float(margin), "synthesis point verified", "synthesis", time.perf_counter() - t0)
     T, T_inv = _whitening(Ar, B)
     Aw, Bw, Cw = T_inv @ Ar @ T, B @ T_inv.T, C @ T
     scale = float(Cw @ Cw)  # the mean vertex cost (whitened Gramian I): the LMI is solved for e / sqrt(scale)
@@ -239,12 +247,13 @@ def _exact_tail_error(A, B, C, length: int) -> float:
     return float(x @ solve_discrete_lyapunov(A.T, np.outer(C, C)) @ x)
 
 
-def certify_waveform(F, A_S, B_S, C_S, ref, length: int) -> WaveformCertificate:
+def certify_waveform(F, A_S, B_S, C_S, ref, length: int, start=None) -> WaveformCertificate:
     """The certificate of the module doc for the first ``length`` samples of F's pulse response, over the
-    polytope of vertex plants (A_S (V, n_s, n_s), B_S (V, n_s)); design units. CertificateError if it fails."""
+    polytope of vertex plants (A_S (V, n_s, n_s), B_S (V, n_s)); design units. ``start``: a candidate analysis
+    point of F's error system (robust_h2), e.g. the synthesis point of Theorem 2. CertificateError if it fails."""
     t0 = time.perf_counter()
     A_e, B_e, C_e = error_systems(F, A_S, B_S, C_S, ref)
-    main = robust_h2(A_e, B_e, C_e, what="analysis of the filter")
+    main = robust_h2(A_e, B_e, C_e, what="analysis of the filter", start=start)
     tail = tail_filter(F, length)
     A_t, B_t, C_t = cascade_systems(tail, A_S, B_S, C_S)
     margins, solver = [main.margin], main.solver

@@ -30,6 +30,16 @@ def recover(Z: np.ndarray, L11: np.ndarray, L13: np.ndarray, L31: np.ndarray, L3
     return theta[:n, :n], theta[:n, n], theta[n, :n], float(theta[n, n]), float(np.linalg.cond(M))
 
 
+def analysis_point(P: list, L11, L12, L22, L13, L31, L32, L33: float):
+    """The synthesis point as a point of the fixed-filter analysis LMI (analysis.py, eq. 27) of the recovered filter:
+    (21) is (27) with the structured slack La = [[L11, L12], [L11, L22]], Lb = [L13; L13], Lc = [L31, L32],
+    Ld = L33 once Z = Theta_F M (28) is substituted back; returns (P_i list, La, Lb, Lc, Ld)."""
+    La = np.block([[L11, L12], [L11, L22]])
+    Lb = np.concatenate([L13.ravel(), L13.ravel()])
+    Lc = np.concatenate([L31.ravel(), L32.ravel()])
+    return [(Pi + Pi.T) / 2 for Pi in P], La, Lb, Lc, float(L33)
+
+
 def parameter_dependent(vertices: list) -> FilterSolution:
     """Solve the corrected eq. (21)-(23) for the augmented vertex plants [(At_i, Bt_S,i, Bt_R, Ct)]."""
     n = vertices[0][0].shape[0]
@@ -56,6 +66,8 @@ def parameter_dependent(vertices: list) -> FilterSolution:
     status, solver, seconds = solve(problem, "Theorem 2")
     Z = np.block([[Z11.value, Z12.value], [Z21.value, Z22.value]])
     A_F, B_F, C_F, D_F, cond = recover(Z, L11.value, L13.value, L31.value, float(L33.value.item()))
-    raw = {"Z": Z, "L11": L11.value, "L13": L13.value, "L31": L31.value, "L33": float(L33.value.item())}
+    raw = {"Z": Z, "L11": L11.value, "L13": L13.value, "L31": L31.value, "L33": float(L33.value.item()),
+           "analysis_point": analysis_point([P.value for P in Ps], L11.value, L12.value, L22.value, L13.value,
+                                            L31.value, L32.value, float(L33.value.item()))}
     gamma = max([float(W.value.item())] + [float((Ct @ P.value[n:, n:] @ Ct.T).item()) for P in Ps])  # (22)
     return FilterSolution(A_F, B_F, C_F, D_F, gamma, status, seconds, solver, cond, lmi_margin(cons), raw)

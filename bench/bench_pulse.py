@@ -13,6 +13,8 @@
   quadratically stable, where Theorem 1 is feasible; --no-half skips them). Every design runs in a fresh
   process, baseline and current alternately, --repeat times; seconds are medians, the bounds and solvers those
   of the last run (they do not vary between runs)
+* certificate_start: Theorem 2's main certificate LMI solved afresh vs its synthesis point verified as the start
+  (analysis.robust_h2 start=): seconds and filter bounds
 * grid_eval_s:  worst-case evaluation of one rational filter on the 101 x 101 masked grid (6831 models),
   filter Gramians (generator_costs) plus the exact cost of its 800-sample waveform (waveform_costs)
 * cache_hit_ms: median of 20 identical cached requests (in-process; a new process adds the imports)
@@ -91,7 +93,9 @@ def speed(figures: list, repeat: int, baseline: str) -> dict:
                 for kind, path in paths.items():
                     env = dict(os.environ, PYTHONPATH=os.pathsep.join([path, os.environ.get("PYTHONPATH", "")]))
                     out = subprocess.run([sys.executable, __file__, "--speed-child", figure], env=env,
-                                         capture_output=True, text=True, timeout=900, check=True)
+                                         capture_output=True, text=True, timeout=900)
+                    if out.returncode:
+                        raise RuntimeError(f"{kind} {figure} failed:\n{out.stderr[-3000:]}")
                     row = json.loads(out.stdout.strip().splitlines()[-1])
                     if not row["ilc_core"].startswith(path):
                         raise RuntimeError(f"the {kind} run imported ilc_core from {row['ilc_core']}, not {path}")
@@ -110,6 +114,32 @@ def speed(figures: list, repeat: int, baseline: str) -> dict:
         result[figure]["speedup"] = b / n if b and n else None
     result["baseline_revision"] = baseline
     return result
+
+
+def certificate_start() -> dict:
+    """Theorem 2 (printed polytope, order 8): the certificate's main LMI (the analysis of the filter's error system)
+    solved afresh vs the synthesis point verified as its start (analysis.robust_h2 start=); seconds and bounds."""
+    from threadpoolctl import threadpool_limits
+
+    from ilc_core.pulse.analysis import error_systems, robust_h2
+    from ilc_core.pulse.design import reference_for, synthesise
+    from ilc_core.pulse.model import build_model
+    from ilc_core.pulse.request import PulseRequest
+
+    with threadpool_limits(1, user_api="blas"):
+        req = PulseRequest(method="robust-pdlf", plant_preset="khalate2012").validate()
+        model = build_model(req.numerator, req.denominator, req.vertex_numerators, req.vertex_denominators,
+                            reference_for(req))
+        sol = synthesise("robust-pdlf", model)
+        A, B, C = error_systems((sol.A, sol.B, sol.C, sol.D), model.A_S, model.B_S, model.C_S,
+                                (model.A_R, model.B_R, model.C_R))
+        out = {}
+        for name, start in (("solved", None), ("synthesis_start", sol.raw["analysis_point"])):
+            t0 = time.perf_counter()
+            bound = robust_h2(A, B, C, start=start)
+            out[name] = {"seconds": time.perf_counter() - t0, "filter_bound": bound.value * model.ref_norm_sq,
+                         "margin": bound.margin, "solver": bound.solver}
+    return out
 
 
 def theorem1_refusal() -> dict:
@@ -203,6 +233,7 @@ def main() -> None:
     out["theorem1_refusal"] = theorem1_refusal()
     figures = [f for f in SPEED if not (args.no_half and SPEED[f][1])]
     out["speed"] = speed(figures, args.repeat, args.baseline)
+    out["certificate_start"] = certificate_start()
     pulses["trapezoid"] = trapezoid(channel.PARAMS["surrogate_reference"])
     out["grid_eval_s"] = grid_eval()
     out["cache_hit_ms"] = cache_hit_ms()

@@ -11,6 +11,9 @@ endif
 export ROS_DISTRO
 VENV := $(ROOT)/.venv/$(ROS_DISTRO)
 WS := $(ROOT)/ros2_ws/$(ROS_DISTRO)
+# The trees of this ROS_DISTRO, whatever a sourced tools/env.sh of another distribution exported.
+export ILC_VENV := $(VENV)
+export ILC_WS := $(WS)
 ENV := source $(ROOT)/tools/env.sh
 REQUIREMENTS := $(ROOT)/requirements/$(ROS_DISTRO).txt $(ROOT)/requirements/common.txt
 STAMP_VENV := $(VENV)/.ilc-requirements.sha256

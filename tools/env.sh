@@ -9,9 +9,14 @@ case "${ROS_DISTRO:-jazzy}" in
   *) echo "ilc-ros: ROS_DISTRO=$ROS_DISTRO is not supported; set ROS_DISTRO=jazzy (default) or kilted" >&2
      return 1 2>/dev/null || exit 1 ;;
 esac
+# A venv / workspace exported for another distribution (an earlier env.sh) is not this one's.
+if [ -n "${ILC_ENV_DISTRO:-}" ] && [ "$ILC_ENV_DISTRO" != "$ROS_DISTRO" ]; then
+  unset ILC_VENV ILC_WS
+fi
 ILC_VENV="${ILC_VENV:-$ILC_ROOT/.venv/$ROS_DISTRO}"
 ILC_WS="${ILC_WS:-$ILC_ROOT/ros2_ws/$ROS_DISTRO}"
-export ILC_ROOT ILC_VENV ILC_WS ROS_DISTRO
+ILC_ENV_DISTRO="$ROS_DISTRO"
+export ILC_ROOT ILC_VENV ILC_WS ROS_DISTRO ILC_ENV_DISTRO
 export VIRTUAL_ENV="$ILC_VENV"
 export PATH="$ILC_VENV/bin:$PATH"
 # The ROS wheels install their share/ and lib/ into the venv prefix.

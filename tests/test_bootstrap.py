@@ -45,3 +45,11 @@ def test_bootstrap_names_a_pinned_wheel_that_cannot_be_installed(tmp_path):
     assert out.returncode != 0
     assert "FAILED to install pinned wheel(s): ros-no-such-wheel-for-ilc-tests==0.0.1" in out.stderr
     assert not (tmp_path / "venv" / ".ilc-requirements.sha256").exists()
+
+
+def test_switching_distribution_after_sourcing_env_uses_the_other_trees():
+    script = ("export ROS_DISTRO=jazzy; . tools/env.sh; export ROS_DISTRO=kilted; . tools/env.sh; "
+              "echo $ILC_VENV $ILC_WS; make -s -C . --eval 'show: ; @echo $$ILC_VENV' show")
+    out = subprocess.run(["bash", "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    venv, ws, make_venv = out.stdout.split()[:3]
+    assert venv.endswith("/.venv/kilted") and ws.endswith("/ros2_ws/kilted") and make_venv.endswith("/.venv/kilted")

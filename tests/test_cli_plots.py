@@ -71,3 +71,45 @@ def test_log_plot_marks_stale_held_and_diverging_trials(tmp_path):
     code, _, err = ilc("log", "plot", str(bag), "-o", str(png))
     assert code == 0, err
     png_ok(png)
+
+
+def test_pulse_design_writes_the_waveform_csv_and_plot(tmp_path):
+    import csv
+
+    png, out = tmp_path / "pulse.png", tmp_path / "pulse.csv"
+    code, stdout, err = ilc("pulse", "design", "--method", "fir", "--pulse-length", "48", "--json",
+                            "--plot", str(png), "--output", str(out))
+    assert code == 0, err
+    design = json.loads(stdout)
+    with open(out, newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["t_s", "u_V"] and len(rows) == 1 + len(design["waveform"])
+    assert [float(r[1]) for r in rows[1:]] == design["waveform"]
+    assert float(rows[2][0]) == design["sample_time"]
+    png_ok(png)
+
+
+def test_pulse_sweep_plot(tmp_path):
+    png = tmp_path / "sweep.png"
+    code, stdout, err = ilc("pulse", "sweep", "--method", "trapezoid", "--dod", "5e3:20e3:4", "--plot", str(png))
+    assert code == 0, err
+    png_ok(png)
+
+
+def test_log_plot_of_a_murd_log_adds_the_path_and_contour_error(tmp_path):
+    from sim_plants.murd.setup import default_path
+
+    path = default_path()[::20]
+    bag = tmp_path / "bag"
+    w = BagWriter(bag)
+    for i, axis in enumerate("xyz"):
+        cid = w.add_topic(f"/murd/{axis}/trial", "ilc_msgs/msg/Trial")
+        for k in range(3):
+            m = trial_msg(k, path[:, i], path[:, i], path[:, i] + 1e-5 / (k + 1), 1e-3)
+            m.plant = f"murd-{axis}"
+            w.write(cid, serialize_message(m), 10**9 * (k + 1) + i)
+    w.close()
+    code, stdout, err = ilc("log", "plot", str(bag), "-o", str(tmp_path / "murd.png"), "--json")
+    assert code == 0, err
+    assert json.loads(stdout) == {"png": str(tmp_path / "murd.png"), "path_png": str(tmp_path / "murd_path.png")}
+    png_ok(tmp_path / "murd_path.png")

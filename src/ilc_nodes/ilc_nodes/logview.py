@@ -187,3 +187,57 @@ def trial_series(topic: str, data: dict) -> Series:
              "diverging": [k for k, s in states.items() if s == STATE_DIVERGING]}
     return Series(f"{topic} NRMSE", [int(m.trial) for m in msgs],
                   [trial_metrics(*signals(m)[::2])["nrmse"] for m in msgs], marks)
+
+
+def murd_axes(data: dict) -> dict[str, list]:
+    """{axis: Trial messages} of the mu-RD axis plants (murd-x, murd-y, murd-z) in a log; {} if x or y is missing."""
+    axes = {}
+    for msgs in data["trials"].values():
+        plant = msgs[0].plant
+        if plant in ("murd-x", "murd-y", "murd-z"):
+            axes[plant[-1]] = msgs
+    return axes if {"x", "y"} <= set(axes) else {}
+
+
+def path_plot(path, output, trials: list[int] | None = None) -> str:
+    """PNG of a mu-RD log: the XY path [um] (reference and chosen trials), the maximum contour error per
+    trial [um] (Bristow Table 1's measure, sim_plants.murd.contour) and the contour error along the path."""
+    from ilc_nodes.plots import agg, save
+    from sim_plants.murd.contour import ContourMetric
+
+    axes_msgs = murd_axes(load(path))
+    if not axes_msgs:
+        raise ValueError(f"{path} has no mu-RD x and y axis trials (plants murd-x, murd-y)")
+    names = sorted(axes_msgs)
+    by_axis = {a: {int(m.trial): m for m in msgs} for a, msgs in axes_msgs.items()}
+    common = sorted(set.intersection(*(set(v) for v in by_axis.values())))
+    chosen = trials or sorted({common[0], common[-1]})
+    missing = [k for k in chosen if k not in common]
+    if missing:
+        raise ValueError(f"trial(s) {missing} are not logged on every axis ({', '.join(names)})")
+    ref = np.column_stack([signals(by_axis[a][common[0]])[0] for a in names])
+    actual = {k: np.column_stack([signals(by_axis[a][k])[2] for a in names]) for k in common}
+    contour = ContourMetric(ref)
+    um = 1e6
+    plt = agg()
+    fig, ax = plt.subplots(3, 1, figsize=(8, 12), constrained_layout=True)
+    ax[0].plot(um * ref[:, 0], um * ref[:, 1], "k--", lw=1.5, label="reference path")
+    for k in chosen:
+        ax[0].plot(um * actual[k][:, 0], um * actual[k][:, 1], lw=1, label=f"trial {k}")
+    ax[0].set_xlabel("x [um]")
+    ax[0].set_ylabel("y [um]")
+    ax[0].set_aspect("equal", adjustable="datalim")
+    ax[0].set_title(f"mu-RD path ({'-'.join(names)} axes; contour error over {len(names)} axes)")
+    ax[1].semilogy(common, [um * contour.max_error(actual[k]) for k in common], "o-", ms=3)
+    ax[1].set_xlabel("trial")
+    ax[1].set_ylabel("max contour error [um]")
+    t_ms = np.arange(ref.shape[0]) * axes_msgs[names[0]][0].sample_time * 1e3
+    for k in chosen:
+        ax[2].plot(t_ms, um * contour.distances(actual[k]), lw=1, label=f"trial {k}")
+    ax[2].set_xlabel("time in trial [ms]")
+    ax[2].set_ylabel("contour error [um]")
+    for a in ax:
+        a.grid(True, which="both", alpha=0.3)
+    ax[0].legend(fontsize=8)
+    ax[2].legend(fontsize=8)
+    return save(fig, output)

@@ -22,7 +22,8 @@ def register(sub):
     e.add_argument("--csv", required=True, metavar="DIR", help="output directory")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=run_export)
-    pl = lsub.add_parser("plot", help="PNG: error norm vs trial (log scale), input/output overlays")
+    pl = lsub.add_parser("plot", help="PNG: error norm vs trial (log scale), input/output overlays; for a mu-RD "
+                         "log also FILE_path.png: XY path and contour error")
     pl.add_argument("path")
     pl.add_argument("-o", "--output", required=True, metavar="FILE.png")
     pl.add_argument("--trials", default="", help="comma-separated trials to overlay (default first, middle, last)")
@@ -124,8 +125,11 @@ def run_plot(args):
         trials = [int(x) for x in args.trials.split(",") if x.strip()]
     except ValueError as exc:
         raise CommandError(f"--trials needs comma-separated integers: {exc}") from exc
-    out = _load(logview.plot, args.path, args.output, trials, args.topic)
-    emit({"png": out}, args.json, lambda o: f"wrote {o['png']}")
+    out = {"png": _load(logview.plot, args.path, args.output, trials, args.topic)}
+    if _load(logview.murd_axes, _load(logview.load, args.path)):
+        stem = args.output[:-4] if args.output.endswith(".png") else args.output
+        out["path_png"] = _load(logview.path_plot, args.path, stem + "_path.png", trials)
+    emit(out, args.json, lambda o: "\n".join(f"wrote {v}" for v in o.values()))
 
 
 def run_replay(args):

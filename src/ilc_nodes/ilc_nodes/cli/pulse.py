@@ -31,6 +31,9 @@ def register(sub) -> None:
                         "offline (cached on disk by a hash of the request; $ILC_CACHE_DIR).")
     _design_options(d)
     d.add_argument("--no-cache", action="store_true", help="ignore and do not write the on-disk cache")
+    d.add_argument("--plot", metavar="FILE.png", help="PNG: waveform [V], velocity on every model and error per "
+                   "model [m/s] against y_ref, time in us")
+    d.add_argument("--output", metavar="FILE.csv", help="write the waveform as CSV: t_s, u_V")
     d.set_defaults(func=run_design)
 
     r = cmds.add_parser("request", help="the same request through the running design_pulse service",
@@ -50,6 +53,8 @@ def register(sub) -> None:
     s.add_argument("--drops", type=int, default=None, help="pulses per train (default 12)")
     s.add_argument("--vertices", metavar="FILE", help="channel models: rows [Delta1, Delta2] (.csv/.npy)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.add_argument("--plot", metavar="FILE.png", help="PNG: ejection velocity vs DoD frequency per model, a panel "
+                   "per pulse")
     s.set_defaults(func=run_sweep)
 
 
@@ -118,14 +123,31 @@ def response_json(result: dict) -> dict:
 
 def run_design(args) -> None:
     from ilc_core.pulse.request import design_pulse
+    from ilc_nodes.cli.progress import stage
     from ilc_nodes.cli.pulse_request import table
 
     if args.pulse_length < 0 or args.reference_order < 0:
         raise CommandError("--pulse-length and --reference-order must be >= 0")
-    obj = response_json(design_pulse(build_request(args), cache=not args.no_cache))
+    request = build_request(args)
+    with stage("ilc pulse design", f"designing the {args.method} pulse", args.json):
+        obj = response_json(design_pulse(request, cache=not args.no_cache))
     emit(obj, args.json, table)
     if not obj["success"]:
         raise CommandError(f"pulse design failed: {obj['message']}")
+    write_files(args, obj)
+
+
+def write_files(args, obj: dict) -> None:
+    """--output (waveform CSV) and --plot (waveform and responses on the nominal model and every vertex)."""
+    from ilc_nodes.cli import pulse_plots
+
+    if args.output:
+        pulse_plots.write_waveform_csv(args.output, obj)
+    if args.plot:
+        from sim_plants.inkjet.channel import vertices as paper_vertices
+
+        verts = read_vertices(args.vertices) if args.vertices else paper_vertices()
+        pulse_plots.design_png(args.plot, obj, args.method, np.vstack([[0.0, 0.0], verts]))
 
 
 def run_request(args) -> None:
@@ -184,12 +206,21 @@ def run_sweep(args) -> None:
         dod.period_samples(float(freqs[-1]))
     except ValueError as exc:
         raise CommandError(f"--dod: {exc}") from None
-    pulses = sweep_pulses(names, verts)
-    eject = dod.eject_sample(design_reference(400))
-    deltas = np.vstack([[0.0, 0.0], paper_vertices() if verts is None else verts])
-    obj = {"frequencies": freqs.tolist(), "eject_sample": eject, "drops": args.drops or dod.PARAMS["dod"]["drops"],
-           "pulses": dod.compare(pulses, deltas, freqs, eject, args.drops)}
+    from ilc_nodes.cli.progress import stage
+
+    with stage("ilc pulse sweep", f"designing {', '.join(names)} and firing trains at {len(freqs)} DoD frequencies",
+               args.json):
+        pulses = sweep_pulses(names, verts)
+        eject = dod.eject_sample(design_reference(400))
+        deltas = np.vstack([[0.0, 0.0], paper_vertices() if verts is None else verts])
+        obj = {"frequencies": freqs.tolist(), "eject_sample": eject,
+               "drops": args.drops or dod.PARAMS["dod"]["drops"],
+               "pulses": dod.compare(pulses, deltas, freqs, eject, args.drops)}
     emit(obj, args.json, _sweep_table)
+    if args.plot:
+        from ilc_nodes.cli.pulse_plots import sweep_png
+
+        sweep_png(args.plot, obj)
 
 
 def _sweep_table(obj: dict) -> str:

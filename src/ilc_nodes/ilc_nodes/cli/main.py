@@ -7,7 +7,7 @@ import importlib.util
 import os
 import sys
 
-from ilc_nodes.cli import demo, experiment, identify, laws, learner, log, model, monitor, run
+from ilc_nodes.cli import demo, experiment, identify, laws, learner, log, model, monitor, run, study
 from ilc_nodes.cli.common import CommandError, not_built
 
 DESCRIPTION = """\
@@ -49,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     learner.register(sub)
     log.register(sub)
     identify.register(sub)
+    study.register(sub)
     return parser
 
 

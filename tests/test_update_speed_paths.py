@@ -2,7 +2,8 @@
 
 - CasADi lifted maps compiled to C (ilc_core.nonlinear.compiled) against the virtual machine;
   the fallback when compilation is off or fails; the disk cache.
-- PWA stable inverse: one scan across locations with equal blocks, and the Thm 5.3 locations
+- PWA recursions: one compiled C loop (else blocked numpy runs), one run across locations with equal
+  blocks, the compiled closed-form model simulation, and the Thm 5.3 locations
   from the forward pass only, against a literal step-by-step recursion of eq. 5.59-5.61.
 """
 
@@ -137,3 +138,26 @@ def test_buffered_call_names_a_wrongly_sized_input():
     np.testing.assert_array_equal(f(np.arange(3.0))[0], [0.0, 2.0, 4.0])
     with pytest.raises(ValueError, match="twice: input 0 has 2 entries, expected 3"):
         f(np.zeros(2))
+
+
+@pytest.mark.parametrize("m", [None, 3])
+def test_compiled_switched_scan_equals_the_blocked_numpy_runs(monkeypatch, m):
+    from ilc_core.inversion.pwa import _SwitchedScanner
+    from ilc_core.inversion.scan import switched_scan
+
+    rng = np.random.default_rng(6)
+    A = rng.standard_normal((3, 4, 4))
+    A *= 0.95 / np.max(np.abs(np.linalg.eigvals(A)), axis=1)[:, None, None]
+    K = 700
+    q = np.resize(np.repeat(rng.integers(0, 3, 40), rng.integers(1, 70, 40)), K)  # runs shorter and longer than a block
+    g = rng.standard_normal((K, 4) if m is None else (K, 4, m))
+    x0 = rng.standard_normal(4 if m is None else (4, m))
+    fast = _SwitchedScanner(A).run(q, g, x0)  # one compiled C loop where a compiler is found
+    monkeypatch.setenv("ILC_COMPILE", "0")
+    assert switched_scan(A, q, g, x0) is None
+    plain = _SwitchedScanner(A).run(q, g, x0)  # blocked numpy, run by run
+    step = [x0]
+    for k in range(K):
+        step.append(np.einsum("ab,b...->a...", A[q[k]], step[-1]) + g[k])
+    step = np.array(step)
+    assert _rel(plain, step) <= 1e-12 and _rel(fast, step) <= 1e-12

@@ -19,8 +19,9 @@ option, with the location found by search in the backward pass (Thm 5.4, A5.10b)
 The lifted maps follow ``ilc_core.nonlinear.LiftedMap``: the model maps the lifted input
 u(0..M-1) to y(1..M), the inverse maps y(1..M) to u(0..M-1) (eq. 5.76-5.79). Jacobian-vector
 and vector-Jacobian products reuse the location sequence of the evaluation point (the
-selectors have zero derivative almost everywhere) and cost O(M); the recursions of long
-constant-location runs are evaluated blockwise with matrix products (``lti_scan``).
+selectors have zero derivative almost everywhere) and cost O(M); the switched recursions run
+as one compiled C loop (:mod:`ilc_core.inversion.scan`), or without a compiler blockwise with
+matrix products over each constant-location run (``lti_scan``).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import scipy.linalg as sla
 
 from ilc_core.hybrid import logical_state, selector
 from ilc_core.inversion.decouple import InversionError, dichotomy
+from ilc_core.inversion.scan import switched_scan
 from ilc_core.law import as_trial_vector
 from ilc_core.nonlinear.compiled import COMPILE_FROM, BufferedFunction, compiled
 from ilc_core.nonlinear.lifted import LiftedMap
@@ -130,11 +132,15 @@ class _SwitchedScanner:
         return self._kernels[q]
 
     def run(self, q_seq: np.ndarray, g: np.ndarray, x0=None) -> np.ndarray:
+        """States x_0..x_K (one C loop where compiled, else one blocked ``lti_scan`` per constant run)."""
         K = q_seq.size
+        rep = self.representative[q_seq]
+        fast = switched_scan(self.A, rep, g, x0)
+        if fast is not None:
+            return fast
         g = np.asarray(g, dtype=np.float64)
         out = np.empty((K + 1,) + g.shape[1:])
         out[0] = 0.0 if x0 is None else x0
-        rep = self.representative[q_seq]
         starts = np.flatnonzero(np.r_[True, rep[1:] != rep[:-1]])
         ends = np.r_[starts[1:], K]
         for a, b in zip(starts, ends):
@@ -548,7 +554,7 @@ class PWAStableInverse(LiftedMap):
         K, s = self.size, self.n_s
         m = self.model
         if self.location_independent:
-            xs = lti_scan(self.As[0], self.Bs[0] * y[:, None] + self.Fs[0], np.zeros(s), self._fwd.kernel(0))[:K]
+            xs = self._fwd.run(np.zeros(K, dtype=np.int64), self.Bs[0] * y[:, None] + self.Fs[0])[:K]
             return xs, m.locations_of(xs, self.Ps)                 # eq. 5.59
         xs, q = np.zeros((K, s)), np.empty(K, dtype=np.int64)
         for k in range(K):

@@ -21,6 +21,7 @@ Environment: ``CC`` (compiler, default ``cc``), ``ILC_COMPILE`` (``0`` disables)
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import pathlib
@@ -42,7 +43,13 @@ def compiler() -> str | None:
     """Path of the C compiler, or None when there is none or ``ILC_COMPILE=0``."""
     if os.environ.get("ILC_COMPILE", "1").strip() == "0":
         return None
-    return shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    return _which(os.environ.get("CC", "cc"), os.environ.get("PATH", ""))
+
+
+@functools.lru_cache(maxsize=8)
+def _which(cc: str, path: str) -> str | None:
+    """The compiler's path (cached: a PATH search costs ~0.3 ms, more than a compiled scan)."""
+    return shutil.which(cc, path=path) or shutil.which("gcc", path=path)
 
 
 def learner_cache_dir() -> pathlib.Path:
@@ -57,7 +64,7 @@ def _source(f: ca.Function) -> str:
     return gen.dump()
 
 
-def _build(cc: str, source: str, target: pathlib.Path) -> None:
+def build_library(cc: str, source: str, target: pathlib.Path) -> None:
     """Compile ``source`` into the shared library ``target`` (atomic: written aside, then renamed)."""
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
@@ -83,7 +90,7 @@ def compiled(f: ca.Function) -> ca.Function | None:
         key = hashlib.sha256("\0".join([ca.__version__, cc, *FLAGS, source]).encode()).hexdigest()[:32]
         target = learner_cache_dir() / f"{f.name()}-{key}.so"
         if not target.exists():
-            _build(cc, source, target)
+            build_library(cc, source, target)
         return ca.external(f.name(), str(target))
     except (OSError, RuntimeError, subprocess.SubprocessError):
         return None

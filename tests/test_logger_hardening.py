@@ -126,6 +126,17 @@ def test_logger_on_a_full_disk_reports_and_exits(small_disk, tmp_path, procs, mo
     assert kept < k
 
 
+@pytest.mark.ros
+def test_logger_on_a_disk_already_full_is_one_line(small_disk, ros_env):
+    with open(small_disk / "filler", "wb", buffering=0) as fh, pytest.raises(OSError):
+        for _ in range(1000):  # unbuffered: the error comes from a write, nothing is left to flush
+            fh.write(b"\0" * 65536)
+    res = run_node("trial_logger", {"output": str(small_disk / "bag")}, ros_env)
+    assert res.returncode == 1
+    assert res.stderr.strip().splitlines() == [f"trial_logger: cannot create bag {small_disk / 'bag' / 'bag_0.mcap'}: "
+                                               "No space left on device"], res.stderr
+
+
 def run_node(node: str, params: dict, env) -> subprocess.CompletedProcess:
     return subprocess.run(node_command(node) + ros_args("", params), env=env, capture_output=True, text=True,
                           timeout=60)

@@ -341,13 +341,9 @@ class BagWriter:
             raise FileExistsError(f"bag directory {self.directory} exists and is not empty")
         if compression not in COMPRESSION:
             raise ValueError(f"compression must be one of {', '.join(COMPRESSION)}, got {compression!r}")
-        self.directory.mkdir(parents=True, exist_ok=True)
         self.compression = compression
         self.file_name = f"{self.directory.name}_0.mcap"
         self.path = self.directory / self.file_name
-        self._fh = _File(self.path)
-        self._writer = _McapWriter(self._fh, chunk_size, compression)
-        self._writer.start(profile="ros2", library="ilc_nodes.bag")
         self._schemas: dict[str, int] = {}
         self.topics: dict[str, dict] = {}  # topic -> {"id", "type", "qos", "count"}
         self._channels: dict[int, dict] = {}
@@ -356,8 +352,23 @@ class BagWriter:
         self.bytes_written = 0
         self.closed = False
         self.error = ""  # why writing stopped (BagWriteError's message), "" while it works
-        self._write_metadata()
+        self._create(chunk_size)
         self._mark_consistent()
+
+    def _create(self, chunk_size: int) -> None:
+        """The directory, the .mcap file with its header, metadata.yaml; BagWriteError naming the path."""
+        self._fh = None
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            self._fh = _File(self.path)
+            self._writer = _McapWriter(self._fh, chunk_size, self.compression)
+            self._writer.start(profile="ros2", library="ilc_nodes.bag")
+            self._write_metadata()
+        except OSError as exc:
+            if self._fh is not None:
+                self._fh.truncate_and_close(0)
+            self.closed = True
+            raise BagWriteError(f"cannot create bag {self.path}: {exc.strerror or exc}", 0) from None
 
     def add_topic(self, topic: str, msgtype: str, offered_qos: str | None = None) -> int:
         if topic in self.topics:

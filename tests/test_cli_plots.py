@@ -113,3 +113,13 @@ def test_log_plot_of_a_murd_log_adds_the_path_and_contour_error(tmp_path):
     assert code == 0, err
     assert json.loads(stdout) == {"png": str(tmp_path / "murd.png"), "path_png": str(tmp_path / "murd_path.png")}
     png_ok(tmp_path / "murd_path.png")
+
+
+def test_si_scale_chooses_the_prefix_that_fits_the_data():
+    from ilc_nodes.plots import axis_label, si_scale
+
+    assert si_scale(0.003, "m") == (1e3, "mm") and si_scale(1.2e-4, "m") == (1e6, "µm")
+    assert si_scale(6.4, "s") == (1.0, "s") and si_scale(0.2, "s") == (1e3, "ms")
+    assert si_scale(24.0, "V") == (1.0, "V") and si_scale(3e-12, "m^3") == (1.0, "m^3")
+    assert axis_label("output", [0.0, -0.002, 0.001], "m") == (1e3, "output [mm]")
+    assert axis_label("output", [1.0], "") == (1.0, "output")

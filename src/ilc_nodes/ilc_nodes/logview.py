@@ -135,7 +135,7 @@ def export_csv(path, directory) -> list[str]:
 
 def plot(path, output, trials: list[int] | None = None, topic: str | None = None) -> str:
     """PNG: error norm vs trial (log scale) for every plant, and input/output overlays of chosen trials."""
-    from ilc_nodes.plots import agg, draw_nrmse, save
+    from ilc_nodes.plots import agg, axis_label, draw_nrmse, save
 
     plt = agg()
     data = load(path)
@@ -152,22 +152,26 @@ def plot(path, output, trials: list[int] | None = None, topic: str | None = None
     plants = sorted({data["trials"][t][0].plant for t in topics})
     draw_nrmse(axes[0], [trial_series(t, data) for t in topics], f"error norm vs trial ({', '.join(plants)})")
     units = plant_units(main[0].plant)
-    out_unit, in_unit = (f" [{units[k]}]" if k in units else "" for k in ("output", "input"))
     by_trial = {int(m.trial): m for m in main}
-    r0 = signals(by_trial[chosen[0]])[0]
+    sig = {k: signals(by_trial[k]) for k in chosen}  # (r, u, y) of each chosen trial
+    r0 = sig[chosen[0]][0]
     t_axis = np.arange(r0.size) * main[0].sample_time
-    axes[1].plot(t_axis, r0, "k--", lw=1.5, label="reference r")
-    for k in chosen:
-        r, u, y = signals(by_trial[k])
-        axes[1].plot(t_axis, y, lw=1, label=f"output y, trial {k}")
-        axes[2].plot(t_axis, r - y, lw=1, label=f"error r - y, trial {k}")
-        axes[3].plot(t_axis, u, lw=1, label=f"input u, trial {k}")
-    axes[1].set_ylabel("output" + out_unit)
+    ft, t_label = axis_label("time in trial", t_axis, "s")
+    fy, y_label = axis_label("output", np.concatenate([r0, *(s[2] for s in sig.values())]), units.get("output", ""))
+    fe, e_label = axis_label("tracking error", np.concatenate([s[0] - s[2] for s in sig.values()]),
+                             units.get("output", ""))
+    fu, u_label = axis_label("input", np.concatenate([s[1] for s in sig.values()]), units.get("input", ""))
+    axes[1].plot(ft * t_axis, fy * r0, "k--", lw=1.5, label="reference r")
+    for k, (r, u, y) in sig.items():
+        axes[1].plot(ft * t_axis, fy * y, lw=1, label=f"output y, trial {k}")
+        axes[2].plot(ft * t_axis, fe * (r - y), lw=1, label=f"error r - y, trial {k}")
+        axes[3].plot(ft * t_axis, fu * u, lw=1, label=f"input u, trial {k}")
+    axes[1].set_ylabel(y_label)
     axes[1].set_title(f"output overlays ({topics[0]})")
-    axes[2].set_ylabel("tracking error" + out_unit)
+    axes[2].set_ylabel(e_label)
     axes[2].set_title("tracking error overlays")
-    axes[3].set_ylabel("input" + in_unit)
-    axes[3].set_xlabel("time in trial [s]")
+    axes[3].set_ylabel(u_label)
+    axes[3].set_xlabel(t_label)
     axes[3].set_title("applied input overlays")
     for a in axes[1:]:
         a.grid(True, alpha=0.3)
@@ -200,9 +204,10 @@ def murd_axes(data: dict) -> dict[str, list]:
 
 
 def path_plot(path, output, trials: list[int] | None = None) -> str:
-    """PNG of a mu-RD log: the XY path [um] (reference and chosen trials), the maximum contour error per
-    trial [um] (Bristow Table 1's measure, sim_plants.murd.contour) and the contour error along the path."""
-    from ilc_nodes.plots import agg, save
+    """PNG of a mu-RD log: the XY path (reference and chosen trials), the maximum contour error per trial
+    (Bristow Table 1's measure, sim_plants.murd.contour) and the contour error along the path; lengths in
+    the SI prefix that fits them (mm, µm)."""
+    from ilc_nodes.plots import agg, axis_label, save
     from sim_plants.murd.contour import ContourMetric
 
     axes_msgs = murd_axes(load(path))
@@ -218,24 +223,29 @@ def path_plot(path, output, trials: list[int] | None = None) -> str:
     ref = np.column_stack([signals(by_axis[a][common[0]])[0] for a in names])
     actual = {k: np.column_stack([signals(by_axis[a][k])[2] for a in names]) for k in common}
     contour = ContourMetric(ref)
-    um = 1e6
+    fp, p_unit = axis_label("", ref[:, :2], "m")
+    errors = [contour.max_error(actual[k]) for k in common]
+    fc, c_label = axis_label("max contour error", errors, "m")
     plt = agg()
     fig, ax = plt.subplots(3, 1, figsize=(8, 12), constrained_layout=True)
-    ax[0].plot(um * ref[:, 0], um * ref[:, 1], "k--", lw=1.5, label="reference path")
+    ax[0].plot(fp * ref[:, 0], fp * ref[:, 1], "k--", lw=1.5, label="reference path")
     for k in chosen:
-        ax[0].plot(um * actual[k][:, 0], um * actual[k][:, 1], lw=1, label=f"trial {k}")
-    ax[0].set_xlabel("x [um]")
-    ax[0].set_ylabel("y [um]")
+        ax[0].plot(fp * actual[k][:, 0], fp * actual[k][:, 1], lw=1, label=f"trial {k}")
+    ax[0].set_xlabel("x" + p_unit)
+    ax[0].set_ylabel("y" + p_unit)
     ax[0].set_aspect("equal", adjustable="datalim")
     ax[0].set_title(f"mu-RD path ({'-'.join(names)} axes; contour error over {len(names)} axes)")
-    ax[1].semilogy(common, [um * contour.max_error(actual[k]) for k in common], "o-", ms=3)
+    ax[1].semilogy(common, [fc * e for e in errors], "o-", ms=3)
     ax[1].set_xlabel("trial")
-    ax[1].set_ylabel("max contour error [um]")
-    t_ms = np.arange(ref.shape[0]) * axes_msgs[names[0]][0].sample_time * 1e3
+    ax[1].set_ylabel(c_label)
+    t_axis = np.arange(ref.shape[0]) * axes_msgs[names[0]][0].sample_time
+    ft, t_label = axis_label("time in trial", t_axis, "s")
+    along = {k: contour.distances(actual[k]) for k in chosen}
+    fd, d_label = axis_label("contour error", np.concatenate(list(along.values())), "m")
     for k in chosen:
-        ax[2].plot(t_ms, um * contour.distances(actual[k]), lw=1, label=f"trial {k}")
-    ax[2].set_xlabel("time in trial [ms]")
-    ax[2].set_ylabel("contour error [um]")
+        ax[2].plot(ft * t_axis, fd * along[k], lw=1, label=f"trial {k}")
+    ax[2].set_xlabel(t_label)
+    ax[2].set_ylabel(d_label)
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
     ax[0].legend(fontsize=8)

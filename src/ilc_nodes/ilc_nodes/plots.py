@@ -77,3 +77,26 @@ def nrmse_png(path, series: list[Series], title: str = "") -> str:
     fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
     draw_nrmse(ax, series, title)
     return save(fig, path)
+
+
+# SI prefixes for axes: the data in [1, 1000) of the prefixed unit (3 mm, not 0.003 m)
+_PREFIXES = ((1e-9, "n"), (1e-6, "µ"), (1e-3, "m"), (1.0, ""), (1e3, "k"))
+_PREFIXABLE = {"m", "s", "V", "m/s", "A", "N", "Hz"}  # compound powers (V^2, m^3) keep their unit
+
+
+def si_scale(max_abs: float, unit: str) -> tuple[float, str]:
+    """(factor, unit label) that shows data of magnitude ``max_abs`` [unit] in a prefixed unit, e.g. (1e3, "mm")."""
+    if unit not in _PREFIXABLE or not math.isfinite(max_abs) or max_abs <= 0:
+        return 1.0, unit
+    scale, prefix = next(((s, p) for s, p in reversed(_PREFIXES) if max_abs >= s), _PREFIXES[0])
+    return 1.0 / scale, prefix + unit
+
+
+def axis_label(name: str, values, unit: str) -> tuple[float, str]:
+    """(factor, "name [prefixed unit]") for plotting ``values`` [unit]; "name" alone when the unit is unknown."""
+    import numpy as np
+
+    if not unit:
+        return 1.0, name
+    factor, shown = si_scale(float(np.max(np.abs(values))) if np.size(values) else 0.0, unit)
+    return factor, f"{name} [{shown}]"

@@ -24,6 +24,7 @@ NODES = {
     "pulse_server": ("ilc_nodes", "ilc_nodes.pulse_server_node", "main"),
     "trial_logger": ("ilc_nodes", "ilc_nodes.trial_logger_node", "main"),
     "replay": ("ilc_nodes", "ilc_nodes.replay_node", "main"),
+    "foxglove_bridge": ("ilc_nodes", "ilc_nodes.foxglove_bridge", "main"),
 }
 
 

@@ -11,8 +11,9 @@
   --baseline REV, extracted from git into a temporary directory): theorem2 (robust-pdlf, printed polytope),
   theorem1_half and theorem2_half (robust-common / robust-pdlf on the half-size polytope, vertices Delta_i / 2,
   quadratically stable, where Theorem 1 is feasible; --no-half skips them). Every design runs in a fresh
-  process, baseline and current alternately, --repeat times; seconds are medians, the bounds and solvers those
-  of the last run (they do not vary between runs)
+  process, baseline and current alternately, --repeat times; seconds (wall) and cpu_seconds (process CPU time,
+  both threads: less sensitive to other jobs on shared cores) are medians, the bounds and solvers those of the
+  last run (they do not vary between runs)
 * certificate_start: Theorem 2's main certificate LMI solved afresh vs its synthesis point verified as the start
   (analysis.robust_h2 start=): seconds and filter bounds
 * grid_eval_s:  worst-case evaluation of one rational filter on the 101 x 101 masked grid (6831 models),
@@ -47,14 +48,14 @@ def design(method: str, **fields) -> tuple[dict, dict]:
     from ilc_core.pulse.design import DesignError, run_design
     from ilc_core.pulse.request import PulseRequest
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         r = run_design(PulseRequest(method=method, plant_preset="khalate2012", **fields).validate())
     except DesignError as exc:
         return {}, {"seconds": time.perf_counter() - t0, "success": False, "message": str(exc)}
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     cert, d = r["certificate"], r["details"]
-    row = {"seconds": wall, "solver_seconds": r["solve_seconds"] - d.get("analysis_seconds", 0.0),
+    row = {"seconds": wall, "cpu_seconds": cpu, "solver_seconds": r["solve_seconds"] - d.get("analysis_seconds", 0.0),
            "certificate_seconds": d.get("analysis_seconds"), "gamma_upper": r["gamma_upper"],
            "nominal_bound": r["nominal_bound"], "synthesis_bound": cert.get("synthesis_bound"),
            "filter_bound": cert.get("filter_bound"), "grid_worst_case": r["grid_worst_case"],
@@ -105,7 +106,7 @@ def speed(figures: list, repeat: int, baseline: str) -> dict:
         result[figure] = {}
         for kind, rows in kinds.items():
             row = dict(rows[-1])
-            for key in ("seconds", "solver_seconds", "certificate_seconds"):
+            for key in ("seconds", "cpu_seconds", "solver_seconds", "certificate_seconds"):
                 values = [r[key] for r in rows if r.get(key) is not None]
                 row[key] = float(np.median(values)) if values else None
                 row[key + "_runs"] = values

@@ -22,10 +22,10 @@ SOURCES := $(shell find $(ROOT)/src -name '*.msg' -o -name '*.srv' -o -name 'CMa
 PYTEST_ARGS ?=
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: bootstrap build demo test lint bench clean help
+.PHONY: bootstrap build colcon-test demo test lint bench clean help
 
 help:
-	@echo "make demo | make test | make bench | make lint | make build | make bootstrap | make clean  [ROS_DISTRO=jazzy|kilted]"
+	@echo "make demo | make test | make bench | make lint | make build | make colcon-test | make bootstrap | make clean  [ROS_DISTRO=jazzy|kilted]"
 
 bootstrap: $(STAMP_VENV)
 $(STAMP_VENV): $(REQUIREMENTS) $(ROOT)/tools/bootstrap_venv.sh $(ROOT)/tools/fix_cmake_exports.py
@@ -38,6 +38,13 @@ $(STAMP_BUILD): $(STAMP_VENV) $(SOURCES)
 	$(ENV) && cd $(ROOT)/ros2_ws && colcon --log-base $(WS)/log build --symlink-install \
 	  --build-base $(WS)/build --install-base $(WS)/install --event-handlers console_direct- --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE=$(VENV)/bin/python
 	touch $@
+
+# colcon's own test verb: each package's test/ folder with pytest (package.xml test_depend), results in
+# ros2_ws/<distro>/test_results, summarised by `colcon test-result`; fails when a package test fails.
+colcon-test: build
+	$(ENV) && cd $(ROOT)/ros2_ws && colcon --log-base $(WS)/log test --build-base $(WS)/build \
+	  --install-base $(WS)/install --test-result-base $(WS)/test_results --return-code-on-test-failure \
+	  --event-handlers console_direct- && colcon test-result --test-result-base $(WS)/test_results
 
 demo: build
 	$(ROOT)/ilc demo

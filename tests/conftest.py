@@ -32,7 +32,7 @@ def ros_env(tmp_path):
     """Environment for child ROS processes: random ROS_DOMAIN_ID, localhost-only discovery,
     ROS logs under tmp_path."""
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(random.randint(1, 100))
+    env["ROS_DOMAIN_ID"] = str(random.randint(1, 232))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["ROS_LOG_DIR"] = str(tmp_path / "ros_log")
     env["PYTHONUNBUFFERED"] = "1"

@@ -7,6 +7,11 @@
   <maintainer email="maintainers@ilc-ros.org">ilc-ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- pip: casadi cvxpy clarabel threadpoolctl -->
+  <!-- (no rosdep keys: install with pip, pinned in requirements/common.txt; docs/install.md) -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

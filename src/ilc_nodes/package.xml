@@ -12,7 +12,17 @@
   <exec_depend>ilc_msgs</exec_depend>
   <exec_depend>ilc_topics</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- pip: mcap zstandard lz4 foxglove-sdk dask distributed -->
+  <!-- (no rosdep keys: install with pip, pinned in requirements/common.txt; docs/install.md) -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

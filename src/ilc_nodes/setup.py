@@ -15,6 +15,7 @@ setup(
         ("share/" + package_name + "/config", sorted(glob.glob("config/*.yaml"))),
     ],
     install_requires=["setuptools"],
+    extras_require={"test": ["pytest"]},  # colcon test runs test/ with pytest
     zip_safe=True,
     maintainer="ilc-ros maintainers",
     maintainer_email="maintainers@ilc-ros.org",

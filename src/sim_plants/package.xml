@@ -11,6 +11,11 @@
   <exec_depend>ilc_msgs</exec_depend>
   <exec_depend>ilc_topics</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- pip: casadi dask distributed -->
+  <!-- (no rosdep keys: install with pip, pinned in requirements/common.txt; docs/install.md) -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -83,7 +83,7 @@ def local_env(domain_id: int | None = None) -> dict:
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     elif "ROS_DOMAIN_ID" not in env:
-        env["ROS_DOMAIN_ID"] = str(random.randint(1, 100))
+        env["ROS_DOMAIN_ID"] = str(random.randint(1, 232))
     return env
 
 

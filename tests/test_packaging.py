@@ -59,11 +59,31 @@ def test_package_xml_declares_every_import(package):
     assert {p.lower() for p in pip} <= pinned, "every pip dependency is pinned in requirements/common.txt"
 
 
-@pytest.mark.timeout(300)
-def test_colcon_test_runs_the_package_tests():
-    done = subprocess.run(["make", "-s", "colcon-test"], cwd=ROOT, capture_output=True, text=True, timeout=280)
-    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+def sh_lines(path: pathlib.Path) -> list[str]:
+    return [line for block in re.findall(r"```sh\n(.*?)```", path.read_text(), re.S)
+            for line in block.splitlines() if line.strip() and not line.startswith("#")]
+
+
+@pytest.mark.timeout(400)
+def test_install_doc_commands_build_and_colcon_test_the_packages():
+    """docs/install.md's commands, exactly as written: colcon test runs every package's test/ folder."""
+    lines = sh_lines(ROOT / "docs" / "install.md")
+    assert lines == ["make build", "make colcon-test"]
+    for line in lines:
+        done = subprocess.run(["bash", "-c", line], cwd=ROOT, capture_output=True, text=True, timeout=380)
+        assert done.returncode == 0, line + "\n" + done.stdout[-2000:] + done.stderr[-2000:]
     summary = re.search(r"Summary: (\d+) tests, (\d+) errors, (\d+) failures", done.stdout)
     assert summary and int(summary.group(1)) >= 4 * 2 and summary.group(2) == summary.group(3) == "0"
     for package in PACKAGES:
         assert (ROOT / "src" / package / "test").is_dir()
+
+
+def test_install_doc_pins_are_the_requirements_pins():
+    text = (ROOT / "docs" / "install.md").read_text()
+    shown = dict(re.findall(r"([A-Za-z0-9_.-]+)==([0-9][^ \n\\]*)", text))
+    pins = dict(line.split("==") for line in (ROOT / "requirements" / "common.txt").read_text().splitlines()
+                if "==" in line)
+    assert shown and all(pins.get(name) == version for name, version in shown.items()), shown
+    listed = set(shown)
+    for package in PACKAGES:
+        assert declared(package)[1] <= listed, f"docs/install.md's pip line lacks a pip dependency of {package}"

@@ -5,7 +5,7 @@
   truth loop (each update sees a new (u, y), as in the loop); new code against the PWA module
   of commit BASELINE (loaded from git) in the same run, with their largest relative difference.
 - cart-pendulum ILILC (Picard inverse JVP) and gradient (model VJP) per-trial updates at
-  n ~ 1000 and n = 100 001: compiled CasADi functions against the virtual machine
+  n = 401 (Table 4.1), n ~ 1000 and n = 100 001: compiled CasADi functions against the virtual machine
   (ILC_COMPILE=0, the previous code path) in the same run, with the one-time build, the first
   update (compilation, or the SX expansion for n <= 4000) and the largest relative difference.
 - msd_synthesis_s: Ch. 3 MSD, 949-sample lifted model + its dense Jacobian, from scratch
@@ -186,9 +186,9 @@ def main():
     out = {"baseline_rss_mib": peak_mib()}
     out["printhead"] = printhead()
     out["msd_synthesis_s"], out["msd_synthesis_dissertation_s"] = msd_synthesis(), 29.0
-    small = cart(1001, 20)
+    small = [cart(401, 30), cart(1001, 20)]  # 401: the Table 4.1 trial of the Table 4.2 study
     out["dense_newton"] = [dense_newton(n) for n in (1001, 2001, 4001)]
-    out["cart_pendulum"] = [small, cart(100_001, 3)]
+    out["cart_pendulum"] = [*small, cart(100_001, 3)]
     print(json.dumps(out))
 
 

@@ -122,7 +122,7 @@ def test_pwa_simulation_compiled_and_in_the_virtual_machine_agree(monkeypatch, t
     monkeypatch.setenv("ILC_CACHE_DIR", str(tmp_path))
     r = downsample(PrintheadSetup().default_reference(), 2)
     u = 3.0 * np.random.default_rng(4).standard_normal(r.size - 1)
-    x, y, q = control_model(r).simulate(u)  # compiled where a compiler is found (K = 999 >= 500)
+    x, y, q = control_model(r).simulate(u)  # compiled where a compiler is found (K = 999 >= COMPILE_FROM)
     monkeypatch.setenv("ILC_COMPILE", "0")
     x0, y0, q0 = control_model(r).simulate(u)
     np.testing.assert_array_equal(q, q0)

@@ -34,7 +34,7 @@ import numpy as np
 
 from ilc_core.cache_dir import cache_dir
 
-COMPILE_FROM = 500  # trial length from which per-trial functions are compiled (below, the VM is fast enough)
+COMPILE_FROM = 300  # trial length from which per-trial functions are compiled (below, the VM is fast enough)
 # -O1: measured 4.9 s vs 5.9 s (-O2) to compile at M = 1e5, same speed; no FMA contraction: the VM's rounding
 FLAGS = ("-O1", "-fPIC", "-shared", "-ffp-contract=off")
 

@@ -1,16 +1,19 @@
-"""ROS node-layer benchmark; prints ONE JSON object.
+"""ROS loop benchmark (issue 15): printhead + ILILC through ROS, with and without the logger; prints ONE JSON object.
 
-1. Printhead + ILILC through ROS with the trial logger on (separate processes, Fast DDS on
-   localhost, private domain): trials/s end to end; the learner latency from the plant
-   publishing Trial k to the learner publishing Feedforward k+1 (header stamps, one system
-   clock: one DDS hop, deserialisation, validation, the law update, publishing); plant_ms,
-   Feedforward k+1 published -> Trial k+1 published (one hop and the simulated trial); and the
-   truth simulation's time per trial measured in this process just before (truth_trial_ms).
-2. Trial logger throughput: pre-serialised 100 000-sample Trial messages (2.4 MB each) published
-   as fast as the reliable QoS lets them through (at most 8 unacknowledged), MB/s of Trial data
-   from the first publish until the bag is finalised, and drops (bag count vs published).
+1. The graph (separate processes, Fast DDS on localhost, private domain): trials/s end to end; the
+   learner latency from the plant publishing Trial k to the learner publishing Feedforward k+1
+   (header stamps, one system clock: one DDS hop, deserialisation, validation, the law update,
+   publishing); plant_ms, Feedforward k+1 published -> Trial k+1 published (one hop and the
+   simulated trial). Once with the trial logger recording, once without.
+2. The offline loop of the same plant and law in this process (`ilc experiment`'s loop):
+   trials/s, the baseline the ROS loop is compared with (target >= 0.6 x).
+3. A breakdown of one trial's work measured in this process: truth simulation, law update,
+   Trial (de)serialisation of the N-sample message, the learner's validation, the error metrics;
+   the rest of the trial period is the two DDS hops and the nodes' Python overhead.
 
-Usage: python bench/bench_ros.py [--trials K] [--big-trials M] [--compression zstd|lz4]
+The trial logger's own throughput is bench/bench_logger.py's.
+
+Usage: python bench/bench_ros.py [--trials K]
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ def stop(p, sig=signal.SIGINT, timeout=30):
     return p.returncode
 
 
-def bench_graph(plant, law, trials, env, work, monitor):
+def bench_graph(plant, law, trials, env, work, monitor, with_logger=True):
     from ilc_topics.qos import FEEDFORWARD_SUB_QOS, STATUS_QOS, TRIAL_QOS
 
     from ilc_msgs.msg import Feedforward, LearningStatus, Trial
@@ -59,30 +62,34 @@ def bench_graph(plant, law, trials, env, work, monitor):
     monitor.subscribe(f"{ns}/feedforward", Feedforward, FEEDFORWARD_SUB_QOS,
                       callback=lambda t, m: t_ff.setdefault(int(m.trial), stamp(m)))
     status = monitor.subscribe(f"{ns}/learning_status", LearningStatus, STATUS_QOS)
-    logger = start("trial_logger", "", {"output": str(work / "graph_bag")}, env, work / "graph_logger.log")
+    logger = start("trial_logger", "", {"output": str(work / "graph_bag")}, env, work / "graph_logger.log") \
+        if with_logger else None
     learner = start("learner", ns, {"model": plant, "law": law}, env, work / "graph_learner.log")
     monitor.wait_for(lambda: status.get_publisher_count() > 0, 120, "learner")
-    plant_p = start("plant", ns, {"plant": plant, "n_trials": trials, "wait_for_subscribers": 3,
+    plant_p = start("plant", ns, {"plant": plant, "n_trials": trials, "wait_for_subscribers": 3 if with_logger else 2,
                                   "feedforward_timeout": 10.0}, env, work / "graph_plant.log")
     monitor.wait_for(lambda: len(monitor.messages(f"{ns}/learning_status")) >= trials, 60 + trials, "all trials")
     for p in (plant_p, learner, logger):
-        stop(p)
-    from ilc_nodes import logview
+        if p is not None:
+            stop(p)
+    statuses = monitor.messages(f"{ns}/learning_status")
+    logged = None
+    if with_logger:
+        from ilc_nodes import logview
 
-    info = logview.info(work / "graph_bag")
-    rows = info["plants"][0]["trials"]
-    stale = sum(r["stale"] for r in rows)
+        logged = len(logview.info(work / "graph_bag")["plants"][0]["trials"])
+    stale = sum(1 for m in monitor.messages(f"{ns}/trial") if m.stale)
     ks = sorted(t_trial)
     span = t_trial[ks[-1]] - t_trial[ks[0]]
     lat = np.array([t_ff[k + 1] - t_trial[k] for k in ks if k + 1 in t_ff]) * 1e3
     plant_ms = np.array([t_trial[k + 1] - t_ff[k + 1] for k in ks if k + 1 in t_ff and k + 1 in t_trial]) * 1e3
-    upd = np.array([s.update_seconds for s in monitor.messages(f"{ns}/learning_status")]) * 1e3
-    return {"plant": plant, "law": law, "n_samples": rows[0]["n"], "trials": trials,
+    upd = np.array([s.update_seconds for s in statuses]) * 1e3
+    return {"plant": plant, "law": law, "trials": trials,
             "trials_per_second": (len(ks) - 1) / span if span > 0 else None, "truth_trial_ms": sim_ms,
             "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p95": float(np.percentile(lat, 95)),
             "latency_ms_max": float(lat.max()), "law_update_ms_p95": float(np.percentile(upd, 95)),
             "plant_ms_p50": float(np.percentile(plant_ms, 50)),
-            "logged_trials": len(rows), "stale_trials": int(stale)}
+            "logged_trials": logged, "stale_trials": int(stale)}
 
 
 def stamp(msg) -> float:
@@ -105,83 +112,81 @@ def truth_trial_ms(plant, repeats=5):
     return 1e3 * float(np.median(times))
 
 
-def bench_logger(n_samples, count, compression, env, work, monitor):
-    from ilc_topics.qos import TRIAL_QOS
-    from ilc_topics.validation import to_array
-    from rclpy.serialization import serialize_message
+def offline_rate(plant, law, trials):
+    """Trials/s of the offline loop (sim_plants.experiment.run_experiment) in this process."""
+    from sim_plants.experiment import run_experiment
 
-    from ilc_msgs.msg import Trial
-
-    rng = np.random.default_rng(0)
-    k = np.arange(n_samples)
-    base = Trial()
-    base.plant, base.sample_time = "bench", 1e-5
-    base.reference = to_array(np.sin(2 * np.pi * k / n_samples))
-    base.input = to_array(np.cos(2 * np.pi * k / n_samples))
-    payloads = []
-    for j in range(count):  # fresh measurement noise in every trial, as a real plant's output has
-        base.trial = j
-        base.output = to_array(np.sin(2 * np.pi * k / n_samples) + 1e-4 * rng.standard_normal(n_samples))
-        payloads.append(serialize_message(base))
-    size = len(payloads[0])
-    logger = start("trial_logger", "", {"output": str(work / "big_bag"), "compression": compression,
-                                        "topics": ["/bench/trial"]}, env, work / "big_logger.log")
-    pub = monitor.publisher("/bench/trial", Trial, TRIAL_QOS)
-    monitor.wait_for(lambda: pub.get_subscription_count() > 0, 60, "logger subscription")
-    time.sleep(0.5)
     t0 = time.perf_counter()
-    for j, data in enumerate(payloads):
-        pub.publish(data)
-        if j % 4 == 3:
-            pub.wait_for_all_acked()  # reliable: never more than a few unacknowledged trials in flight
-    pub.wait_for_all_acked()
-    t_acked = time.perf_counter()
-    stop(logger)
-    t_done = time.perf_counter()
-    from ilc_nodes.bag import read_bag
+    run_experiment(plant, law, trials)
+    return trials / (time.perf_counter() - t0)
 
-    res = read_bag(work / "big_bag")
-    logged = [m for m in res.messages if m.topic == "/bench/trial"]
-    log_text = (work / "big_logger.log").read_text()
-    mb = count * size / 1e6
-    return {"n_samples": n_samples, "message_bytes": size, "published": count, "logged": len(logged),
-            "dropped": count - len(logged), "bag_complete": res.complete, "compression": compression,
-            "mb_per_second": mb / (t_done - t0), "mb_per_second_delivery": mb / (t_acked - t0),
-            "bag_mb": sum(f.stat().st_size for f in (work / "big_bag").glob("*.mcap")) / 1e6,
-            "back_pressure_waits": int(log_text.split("back-pressure waits ")[1].split(",")[0])
-            if "back-pressure waits " in log_text else None}
+
+def median_ms(fn, repeats=30) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def breakdown(plant, law) -> dict:
+    """Median cost [ms] of each piece of one trial's work, measured in this process."""
+    from ilc_topics.validation import from_field, to_array, trial_problem
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from ilc_core.metrics import trial_metrics
+    from ilc_msgs.msg import Trial
+    from sim_plants.registry import get_setup
+
+    setup = get_setup(plant)
+    r = setup.reference()
+    learner = setup.make_law(law, r)
+    truth = setup.truth(r, seed=0)
+    result = truth.run_trial(learner.initial_input())
+    msg = Trial()
+    msg.plant, msg.trial, msg.sample_time = plant, 0, float(setup.sample_time)
+    msg.reference, msg.input, msg.output = to_array(r), to_array(result.input), to_array(result.output)
+    data = serialize_message(msg)
+    back = deserialize_message(data, Trial)
+    return {"n_samples": int(r.size), "message_bytes": len(data),
+            "truth_trial_ms": median_ms(lambda: truth.run_trial(result.input), 10),
+            "law_update_ms": median_ms(lambda: learner.update(result.input, result.output), 10),
+            "serialise_ms": median_ms(lambda: serialize_message(msg)),
+            "deserialise_ms": median_ms(lambda: deserialize_message(data, Trial)),
+            "fields_to_numpy_ms": median_ms(lambda: [from_field(back.reference), from_field(back.input),
+                                                     from_field(back.output)]),
+            "validation_ms": median_ms(lambda: trial_problem(plant, r, msg.sample_time, plant, msg.sample_time,
+                                                             r, result.input, result.output)),
+            "metrics_ms": median_ms(lambda: trial_metrics(r, result.output))}
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=100)
-    ap.add_argument("--big-trials", type=int, default=60)
-    ap.add_argument("--big-samples", type=int, default=100_000)
-    ap.add_argument("--compression", default="zstd")
+    ap.add_argument("--trials", type=int, default=200)
     args = ap.parse_args()
     from ilc_nodes.monitor import Monitor
-    from sim_plants.registry import PLANTS
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    domain = random.randint(101, 200)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
-    plant = "printhead" if "printhead" in PLANTS else "lag"
-    law = "ililc" if plant == "printhead" else "ptype"
-    with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp:
-        work = pathlib.Path(tmp)
-        os.environ["ROS_LOG_DIR"] = str(work / "ros_log")
-        env["ROS_LOG_DIR"] = str(work / "ros_log")
-        monitor = Monitor(domain, "bench_monitor")
-        try:
-            graph = bench_graph(plant, law, args.trials, env, work, monitor)
-            logger = bench_logger(args.big_samples, args.big_trials, args.compression, env, work, monitor)
-        finally:
-            monitor.close()
-    out = {"bench": "ros", "cpu_count": os.cpu_count(), "graph": graph, "logger": logger,
-           "targets": {"trials_per_second": 20, "latency_ms_p95": 50, "logger_mb_per_second": 50},
-           "meets": {"trials_per_second": (graph["trials_per_second"] or 0) >= 20,
-                     "latency_ms_p95": graph["latency_ms_p95"] <= 50,
-                     "logger_mb_per_second": logger["mb_per_second"] >= 50 and logger["dropped"] == 0}}
+    plant, law = "printhead", "ililc"
+    runs = {}
+    for label, with_logger in (("with_logger", True), ("without_logger", False)):
+        domain = random.randint(101, 232)
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+        with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp:
+            work = pathlib.Path(tmp)
+            os.environ["ROS_LOG_DIR"] = env["ROS_LOG_DIR"] = str(work / "ros_log")
+            monitor = Monitor(domain, "bench_monitor")
+            try:
+                runs[label] = bench_graph(plant, law, args.trials, env, work, monitor, with_logger)
+            finally:
+                monitor.close()
+    offline = offline_rate(plant, law, args.trials)
+    ros = runs["with_logger"]["trials_per_second"] or 0.0
+    out = {"bench": "ros", "cpu_count": os.cpu_count(), "load_average": os.getloadavg(), "graph": runs,
+           "offline_trials_per_second": offline, "ros_over_offline": ros / offline, "breakdown": breakdown(plant, law),
+           "targets": {"trials_per_second": 100, "ros_over_offline": 0.6},
+           "meets": {"trials_per_second": ros >= 100, "ros_over_offline": ros / offline >= 0.6}}
     json.dump(out, sys.stdout)
     sys.stdout.write("\n")
 

@@ -25,6 +25,8 @@ NODES = {
     "trial_logger": ("ilc_nodes", "ilc_nodes.trial_logger_node", "main"),
     "replay": ("ilc_nodes", "ilc_nodes.replay_node", "main"),
     "foxglove_bridge": ("ilc_nodes", "ilc_nodes.foxglove_bridge", "main"),
+    "learners": ("ilc_nodes", "ilc_nodes.fleet", "learners_main"),  # many learner nodes in one process
+    "plants": ("ilc_nodes", "ilc_nodes.fleet", "plants_main"),  # many plant nodes in one process
 }
 
 

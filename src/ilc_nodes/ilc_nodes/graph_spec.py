@@ -98,6 +98,72 @@ def demo_graph(plant: str, law: str, trials: int, log_dir: str, *, seed: int = 0
     return nodes
 
 
+FLEET_ROOT = "/fleet"  # channel i lives in /fleet/c<iii>
+
+
+@dataclass(frozen=True)
+class HostSpec:
+    """One host process of a fleet (ilc_nodes.fleet): its executable and the channels it runs."""
+
+    label: str                # e.g. "learners 0"
+    role: str                 # learner_host | plant_host
+    executable: str           # learners | plants
+    namespaces: tuple[str, ...]
+    threads: int = 1          # executor threads
+
+    def arguments(self, params_file: str) -> list[str]:
+        """argv after the executable: the namespaces, the threads, the fleet's parameter file."""
+        return [*self.namespaces, "--threads", str(self.threads), "--ros-args", "--params-file", params_file]
+
+
+def fleet_namespace(index: int) -> str:
+    return f"{FLEET_ROOT}/c{index:03d}"
+
+
+def groups(count: int, parts: int) -> list[range]:
+    """``count`` channel indices in ``parts`` contiguous groups whose sizes differ by at most one."""
+    parts = max(1, min(parts, count))
+    bounds = [round(i * count / parts) for i in range(parts + 1)]
+    return [range(bounds[i], bounds[i + 1]) for i in range(parts)]
+
+
+def fleet_graph(count: int, law: str, trials: int, log_dir: str, *, plant: str = "lag", model_file: str | None = None,
+                reference_file: str = "", seed: int = 0, law_options: str = "{}", processes: int = 2,
+                threads: int = 1, trial_period: float = 0.0) -> tuple[list[NodeSpec], list[HostSpec]]:
+    """The nodes of `ilc demo --fleet COUNT` and the processes hosting them.
+
+    Channel i (namespace /fleet/c<iii>) is a plant ``plant`` (or the description file's) with
+    seed ``seed + i`` and a learner with its own state file; ``processes`` learner host processes
+    and as many plant host processes run contiguous groups of channels; one trial logger records
+    every channel. Returns (node specs: logger, learners, plants; host specs: learners, plants).
+    """
+    if count < 1:
+        raise ValueError(f"fleet size {count}: expected at least one channel")
+    log = pathlib.Path(log_dir)
+    shared = {"reference_file": reference_file} if reference_file else {}
+    if model_file:
+        model = {"model_file": str(pathlib.Path(model_file).resolve())}
+        plant_model = dict(model)
+    else:
+        model, plant_model = {"model": plant}, {"plant": plant}
+    nodes = [NodeSpec("trial_logger", "trial_logger", "ilc_nodes", "trial_logger",
+                      parameters={"output": str(log / "bag")})]
+    spaces = [fleet_namespace(i) for i in range(count)]
+    for ns in spaces:
+        nodes.append(NodeSpec(f"learner {ns}", "learner", "ilc_nodes", "learner", ns, parameters={
+            **model, **shared, "law": law, "law_options": law_options,
+            "state_file": str(log / f"learner{ns.replace('/', '_')}.npz")}))
+    for i, ns in enumerate(spaces):
+        nodes.append(NodeSpec(f"plant {ns}", "plant", "sim_plants", "plant", ns, parameters={
+            **plant_model, **shared, "seed": seed + i, "n_trials": trials, "wait_for_subscribers": 2,
+            "feedforward_timeout": 10.0, "trial_period": float(trial_period)}))
+    hosts = []
+    for role, exe in (("learner_host", "learners"), ("plant_host", "plants")):
+        for j, g in enumerate(groups(count, processes)):
+            hosts.append(HostSpec(f"{exe} {j}", role, exe, tuple(spaces[i] for i in g), threads))
+    return nodes, hosts
+
+
 def params_document(nodes: list[NodeSpec]) -> dict:
     """An rcl parameter file (`--params-file`) holding every node's parameters under its full name."""
     return {n.fully_qualified_name: {"ros__parameters": dict(n.parameters)} for n in nodes if n.parameters}

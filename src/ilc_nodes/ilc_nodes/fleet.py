@@ -1,0 +1,179 @@
+"""Many channels in few processes: host processes running many learner (or plant) nodes in one executor.
+
+A fleet channel is one plant/learner pair in its own namespace (``/fleet/c000``, ...). One
+learner host process (executable ``learners``) runs the learner nodes of a group of channels,
+one plant host process (``plants``) their plant nodes, each plant with its own trial thread; so
+K = 64 channels are a handful of Python interpreters instead of 128. The nodes are the ordinary
+ones (ilc_nodes.learner_node.LearnerNode, sim_plants.nodes.plant_node.PlantNode), each with its
+own namespace, parameters and (learner) state file. Usage::
+
+    learners /fleet/c000 /fleet/c001 [--threads T] --ros-args --params-file fleet.yaml
+    plants /fleet/c000 /fleet/c001 [--threads T] --ros-args --params-file fleet.yaml
+
+The namespaces come first; each node takes its parameters from the parameter file's section of
+its full name (``/fleet/c000/learner``, ``/fleet/c000/plant``; ilc_nodes.graph_spec writes it).
+``--threads 1`` (default) spins every node in one SingleThreadedExecutor, more threads use a
+MultiThreadedExecutor (measured in bench/bench_fleet.py). A bad parameter of any node is a
+start-up error of the host: ``learners: /fleet/c003: <reason>`` on stderr, exit status 1.
+A plant whose truth simulation fails ends alone (its ERROR line); the host goes on with the
+others and exits with status 1 when it stops.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+
+import rclpy
+from ilc_topics.parameters import init_or_exit
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.node import Node
+
+
+class _InNamespace(Node):
+    """Places a node class that names its node itself (``super().__init__(name)``, one node per
+    process) into the namespace set in ``self._fleet_namespace`` before its constructor runs."""
+
+    def __init__(self, node_name, **kwargs):
+        super().__init__(node_name, namespace=self._fleet_namespace, **kwargs)
+
+
+def learner_in(namespace: str):
+    """A LearnerNode in ``namespace`` (its parameters: the parameter file's /<namespace>/learner section)."""
+    from ilc_nodes.learner_node import LearnerNode
+
+    class FleetLearner(LearnerNode, _InNamespace):
+        def __init__(self):
+            self._fleet_namespace = namespace
+            super().__init__()
+
+    return FleetLearner()
+
+
+def plant_in(namespace: str):
+    """A generic PlantNode in ``namespace`` (its parameters: the /<namespace>/plant section)."""
+    from sim_plants.nodes.plant_node import PlantNode
+
+    class FleetPlant(PlantNode, _InNamespace):
+        def __init__(self):
+            self._fleet_namespace = namespace
+            super().__init__("lag", "plant")
+
+    return FleetPlant()
+
+
+def parse(program: str, argv: list[str]) -> argparse.Namespace:
+    """The host's own arguments (those before --ros-args): namespaces and executor threads."""
+    p = argparse.ArgumentParser(prog=program, description=__doc__.split("\n\n")[0])
+    p.add_argument("namespaces", nargs="+", metavar="NAMESPACE", help="absolute namespace of each channel")
+    p.add_argument("--threads", type=int, default=1,
+                   help="executor threads (1 = one SingleThreadedExecutor; default 1)")
+    args = p.parse_args(argv)
+    bad = [ns for ns in args.namespaces if not ns.startswith("/")]
+    if bad:
+        p.error(f"namespaces must be absolute (start with '/'): {', '.join(bad)}")
+    if len(set(args.namespaces)) != len(args.namespaces):
+        p.error("a namespace is given twice: each channel has its own")
+    if args.threads < 1:
+        p.error("--threads must be >= 1")
+    return args
+
+
+def executor_for(threads: int):
+    return SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
+
+
+def build(make, namespaces: list[str]) -> list:
+    """One node per namespace; a node that cannot start is a ValueError naming its namespace."""
+    nodes = []
+    try:
+        for ns in namespaces:
+            try:
+                nodes.append(make(ns))
+            except KeyError as exc:
+                raise ValueError(f"{ns}: {exc.args[0]}") from None
+            except (ValueError, OSError, RuntimeError) as exc:
+                raise ValueError(f"{ns}: {exc}") from None
+    except BaseException:
+        for node in nodes:
+            node.destroy_node()
+        raise
+    return nodes
+
+
+def host_learners(args=None) -> int:
+    """Run the learner nodes of the given namespaces in one process until stopped; the exit status."""
+    program = "learners"
+    init_or_exit(program, args)
+    opts = parse(program, rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:])
+    nodes = []
+    try:
+        nodes = build(learner_in, opts.namespaces)
+        executor = executor_for(opts.threads)
+        for node in nodes:
+            executor.add_node(node)
+        nodes[0].get_logger().info(f"learner host: {len(nodes)} learners ({opts.namespaces[0]} .. "
+                                   f"{opts.namespaces[-1]}), {opts.threads} executor thread(s)")
+        executor.spin()
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    except ValueError as exc:
+        print(f"{program}: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def host_plants(args=None) -> int:
+    """Run the plant nodes of the given namespaces, each with its trial thread, in one process."""
+    program = "plants"
+    init_or_exit(program, args)
+    opts = parse(program, rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:])
+    nodes, workers = [], []
+    try:
+        nodes = build(plant_in, opts.namespaces)
+        executor = executor_for(opts.threads)
+        for node in nodes:
+            executor.add_node(node)
+            workers.append(threading.Thread(target=node.loop, name=f"trials {node.get_namespace()}", daemon=True))
+            workers[-1].start()
+        return spin_plants(executor, nodes)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    except ValueError as exc:
+        print(f"{program}: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        for node in nodes:
+            node.stop()
+        for worker in workers:
+            worker.join(5.0)
+        for node in nodes:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def spin_plants(executor, nodes: list) -> int:
+    """Spin until every plant is done (failed, or finished with exit_when_done); 1 if any failed.
+    A failed plant leaves the executor at once, the others go on (the one-plant node exits on it)."""
+    live = list(nodes)
+    while live:
+        executor.spin_once(timeout_sec=0.2)
+        for node in [n for n in live if n.finished.is_set() and (n.failure or n.exit_when_done)]:
+            executor.remove_node(node)
+            live.remove(node)
+    return 1 if any(n.failure for n in nodes) else 0
+
+
+def learners_main(args=None):
+    sys.exit(host_learners(args))
+
+
+def plants_main(args=None):
+    sys.exit(host_plants(args))

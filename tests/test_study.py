@@ -56,6 +56,16 @@ def test_spec_parses_the_table_4_2_example():
     assert len(task_list(spec)) == 2000  # 20 x 50 truth models x 2 laws
 
 
+def test_every_example_study_is_runnable():
+    from sim_plants.study.engine import check_study
+
+    folder = os.path.join(ROOT, "examples/studies")
+    names = sorted(f for f in os.listdir(folder) if f.endswith(".yaml"))
+    assert "table_4_2.yaml" in names
+    for name in names:
+        check_study(load_spec(os.path.join(folder, name)))  # plant, laws and options exist
+
+
 @pytest.mark.parametrize("change, key", [
     ({"bins_per_model": 3}, "bins_per_model"),                          # unknown top-level key
     ({"model_error": {"range": [0, 0.1], "bins": 2, "models": 3}}, "model_error.models"),   # unknown nested key
@@ -257,16 +267,29 @@ def test_cli_engine_that_does_not_answer_fails_within_seconds(tmp_path):
     assert "Traceback" not in done.stderr and took < 30   # 5 s connect timeout plus start-up
 
 
+def _scheduler(procs, tmp_path) -> tuple[str, str]:
+    """A `dask scheduler` on a free local port: (its address, its scheduler file)."""
+    info = tmp_path / "scheduler.json"
+    procs.start(["dask", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                 "--scheduler-file", str(info)], stdout=subprocess.DEVNULL)
+    wait_for(lambda: info.exists() and info.stat().st_size > 0, 60, what="the scheduler file")
+    return json.loads(info.read_text())["address"], str(info)
+
+
+def test_cli_scheduler_without_workers_says_so(tmp_path, procs):
+    address, _ = _scheduler(procs, tmp_path)
+    done = ilc_study(write_spec(tmp_path, SMALL), "-o", tmp_path / "r.csv", "--scheduler", address, timeout=60)
+    assert done.returncode == 2 and f"the Dask scheduler at {address} has no workers" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
+
+
 def test_worker_killed_mid_study_its_tasks_rerun_elsewhere_nothing_counted_twice(tmp_path, procs):
     from sim_plants.study.run import run_task
 
     data = {**SMALL, "trials": 30, "model_error": {"range": [0.0, 0.05], "bins": 3, "models_per_bin": 4}}
-    spec, out, info = write_spec(tmp_path, data), tmp_path / "r.csv", tmp_path / "scheduler.json"
-    procs.start(["dask", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                 "--scheduler-file", str(info)], stdout=subprocess.DEVNULL)
-    wait_for(lambda: info.exists() and info.stat().st_size > 0, 60, what="the scheduler file")
-    address = json.loads(info.read_text())["address"]
-    workers = [procs.start(["dask", "worker", "--scheduler-file", str(info), "--nthreads", "1", "--no-nanny",
+    spec, out = write_spec(tmp_path, data), tmp_path / "r.csv"
+    address, info = _scheduler(procs, tmp_path)
+    workers = [procs.start(["dask", "worker", "--scheduler-file", info, "--nthreads", "1", "--no-nanny",
                             "--no-dashboard"], stdout=subprocess.DEVNULL) for _ in range(2)]
     study = procs.start([ILC, "study", str(spec), "-o", str(out), "--scheduler", address, "--json"],
                         stderr=subprocess.PIPE)

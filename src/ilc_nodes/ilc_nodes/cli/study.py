@@ -80,7 +80,10 @@ def finished_rows(output: pathlib.Path, tasks) -> dict[str, dict]:
 
 
 def run_todo(args, output, todo, done: dict) -> int:
-    """Run the unfinished tasks, appending each row to ``output`` as it arrives; the number of workers used."""
+    """Run the unfinished tasks, appending each row to ``output`` as it arrives; the number of workers used
+    (0 when every task was already in the file: no engine is started)."""
+    if not todo:
+        return 0
     from ilc_core.study.results import append_row, open_table
     from ilc_nodes.cli.progress import Counter, stage
     from sim_plants.study.engine import EngineError, engine, run_tasks

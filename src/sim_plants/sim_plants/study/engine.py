@@ -46,7 +46,7 @@ def engine(scheduler: str | None = None, workers: int = 2, timeout: float = CONN
 
     if scheduler is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+                               silence_logs=logging.CRITICAL)  # worker heartbeat noise under load
         with cluster, Client(cluster) as client:
             yield client
         return

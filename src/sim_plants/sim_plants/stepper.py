@@ -10,18 +10,15 @@ expression graph in the same order, so they agree to rounding (docs/speed.md).
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
 import pathlib
-import shutil
 import subprocess
-import tempfile
 import warnings
 
 import casadi as ca
 import numpy as np
 
 from ilc_core.cache_dir import cache_dir
+from ilc_core.nonlinear.compiled import cached_library
 
 _LOOP_C = """
 #include <string.h>
@@ -47,6 +44,8 @@ int ilc_trial(const casadi_real* x0, const casadi_real* W, const casadi_real* th
 }}
 """
 _BACKENDS = ("auto", "compiled", "vm")
+# -O2; no FMA contraction (the VM's rounding); sqrt inline (IEEE results unchanged)
+TRUTH_FLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-math-errno")
 
 
 def truth_cache_dir() -> pathlib.Path:
@@ -121,28 +120,10 @@ class StepLoop:
 
 
 def _load_compiled(step: ca.Function, loop_source: str) -> ctypes.CDLL:
-    """The step's generated C plus the loop, compiled once per source text (cached by its SHA-256)."""
+    """The step's generated C plus the loop, compiled once per machine (ilc_core.nonlinear.compiled)."""
     gen = ca.CodeGenerator(f"{step.name()}.c", {"with_header": False})
     gen.add(step)
-    source = gen.dump() + loop_source
-    compiler = os.environ.get("CC") or "cc"
-    flags = ["-O2", "-fPIC", "-shared", "-ffp-contract=off",    # no FMA contraction: the VM's rounding
-             "-fno-math-errno"]                                 # sqrt inline (IEEE results unchanged)
-    digest = hashlib.sha256("\0".join([source, compiler, *flags]).encode()).hexdigest()[:16]
-    cache = truth_cache_dir()
-    lib = cache / f"{step.name()}-{digest}.so"
-    if not lib.exists():
-        if shutil.which(compiler) is None:
-            raise RuntimeError(f"no C compiler {compiler!r} on PATH")
-        cache.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=cache) as tmp:
-            src, out = pathlib.Path(tmp, "loop.c"), pathlib.Path(tmp, "loop.so")
-            src.write_text(source)
-            done = subprocess.run([compiler, *flags, str(src), "-o", str(out), "-lm"], capture_output=True,
-                                  text=True, timeout=300)
-            if done.returncode:
-                raise RuntimeError(f"{compiler} failed: {done.stderr.strip()[:500]}")
-            os.replace(out, lib)                # atomic: concurrent builders leave one complete library
+    lib = cached_library(truth_cache_dir(), step.name(), gen.dump() + loop_source, TRUTH_FLAGS)
     dll = ctypes.CDLL(str(lib))
     vec = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
     dll.ilc_trial.argtypes = [vec, vec, vec, np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS,WRITEABLE"),

@@ -12,12 +12,11 @@ numpy recursion ``lti_scan`` run by run, which computes the same states to round
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import subprocess
 
 import numpy as np
 
-from ilc_core.nonlinear.compiled import FLAGS, build_library, compiler, learner_cache_dir
+from ilc_core.nonlinear.compiled import cached_library, compiler, learner_cache_dir
 
 _SOURCE = """
 /* x[k+1] = A[q[k]] x[k] + g[k], k = 0..K-1; A (Q, n, n), x (K+1, n, m), g (K, n, m), all row-major. */
@@ -47,18 +46,14 @@ def _kernel():
     if cc is None:
         return None
     if cc not in _LIBRARIES:
-        _LIBRARIES[cc] = _load(cc)
+        _LIBRARIES[cc] = _load()
     return _LIBRARIES[cc]
 
 
-def _load(cc: str):
-    key = hashlib.sha256("\0".join([cc, *FLAGS, _SOURCE]).encode()).hexdigest()[:32]
-    target = learner_cache_dir() / f"switched_scan-{key}.so"
+def _load():
     try:
-        if not target.exists():
-            build_library(cc, _SOURCE, target)
-        fn = ctypes.CDLL(str(target)).ilc_switched_scan
-    except (OSError, subprocess.SubprocessError):
+        fn = ctypes.CDLL(str(cached_library(learner_cache_dir(), "switched_scan", _SOURCE))).ilc_switched_scan
+    except (OSError, RuntimeError, subprocess.SubprocessError):
         return None
     dbl = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
     out = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS,WRITEABLE")

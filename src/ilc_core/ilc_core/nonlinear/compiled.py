@@ -49,7 +49,7 @@ def compiler() -> str | None:
 @functools.lru_cache(maxsize=8)
 def _which(cc: str, path: str) -> str | None:
     """The compiler's path (cached: a PATH search costs ~0.3 ms, more than a compiled scan)."""
-    return shutil.which(cc, path=path) or shutil.which("gcc", path=path)
+    return shutil.which(cc, path=path)
 
 
 def learner_cache_dir() -> pathlib.Path:
@@ -64,14 +64,34 @@ def _source(f: ca.Function) -> str:
     return gen.dump()
 
 
-def build_library(cc: str, source: str, target: pathlib.Path) -> None:
+def build_library(cc: str, source: str, target: pathlib.Path, flags=FLAGS) -> None:
     """Compile ``source`` into the shared library ``target`` (atomic: written aside, then renamed)."""
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         src, lib = pathlib.Path(tmp, "f.c"), pathlib.Path(tmp, "f.so")
         src.write_text(source)
-        subprocess.run([cc, *FLAGS, str(src), "-o", str(lib), "-lm"], check=True, capture_output=True, timeout=900)
+        done = subprocess.run([cc, *flags, str(src), "-o", str(lib), "-lm"], capture_output=True, text=True,
+                              timeout=900)
+        if done.returncode:
+            raise RuntimeError(f"{cc} failed: {done.stderr.strip()[:500]}")
         os.replace(lib, target)
+
+
+def cached_library(folder: pathlib.Path, name: str, source: str, flags=FLAGS) -> pathlib.Path:
+    """The shared library of ``source``, built once per machine: ``folder/name-<SHA-256 of source, compiler
+    name, flags, CasADi version>.so`` (a cached library needs no compiler). RuntimeError when it must be built
+    and there is no compiler, when ILC_COMPILE=0, or when the compiler fails."""
+    if os.environ.get("ILC_COMPILE", "1").strip() == "0":
+        raise RuntimeError("compiling is disabled (ILC_COMPILE=0)")
+    cc_name = os.environ.get("CC", "cc")
+    key = hashlib.sha256("\0".join([ca.__version__, cc_name, *flags, source]).encode()).hexdigest()[:32]
+    target = folder / f"{name}-{key}.so"
+    if not target.exists():
+        cc = compiler()
+        if cc is None:
+            raise RuntimeError(f"no C compiler {cc_name!r} on PATH")
+        build_library(cc, source, target, flags)
+    return target
 
 
 def compiled(f: ca.Function) -> ca.Function | None:
@@ -82,16 +102,8 @@ def compiled(f: ca.Function) -> ca.Function | None:
     f : casadi.Function
         Any CasADi function (MX or SX graph) without free variables.
     """
-    cc = compiler()
-    if cc is None:
-        return None
     try:
-        source = _source(f)
-        key = hashlib.sha256("\0".join([ca.__version__, cc, *FLAGS, source]).encode()).hexdigest()[:32]
-        target = learner_cache_dir() / f"{f.name()}-{key}.so"
-        if not target.exists():
-            build_library(cc, source, target)
-        return ca.external(f.name(), str(target))
+        return ca.external(f.name(), str(cached_library(learner_cache_dir(), f.name(), _source(f))))
     except (OSError, RuntimeError, subprocess.SubprocessError):
         return None
 

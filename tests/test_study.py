@@ -306,3 +306,22 @@ def test_worker_killed_mid_study_its_tasks_rerun_elsewhere_nothing_counted_twice
     by_id = {r["task_id"]: r for r in rows}
     for t in tasks[::5]:  # rerun tasks are the same rows as in this process
         assert same_row(by_id[t.task_id], run_task(t))
+
+
+def test_a_description_file_study_runs_its_truth_with_model_error(tmp_path):
+    from sim_plants.study.run import run_task
+
+    data = {"model_file": os.path.join(ROOT, "examples/axis3/axis.yaml"), "laws": ["norm-optimal", "none"],
+            "trials": 6, "tolerance": 1e-3, "model_error": {"range": [0.0, 0.1], "bins": 1, "models_per_bin": 2}}
+    spec = parse_spec(data, "s.yaml", folder=tmp_path)
+    tasks = task_list(spec)
+    rows = [run_task(t) for t in tasks]
+    assert [r["plant"] for r in rows] == ["axis3"] * 4 and all(r["error"] == "" for r in rows)
+    from sim_plants.study.run import build_setup
+
+    r = build_setup(None, spec.model_file).default_reference()
+    for learn, none in (rows[0:2], rows[2:4]):  # per truth model: norm-optimal ILC, then no learning
+        assert learn["converged"] and learn["first_converged_trial"] >= 1 and learn["final_nrmse"] < 1e-3
+        assert not none["converged"]  # u = 0: the error is the reference itself, RMS(r) / max|r| (eq. 4.59)
+        assert none["final_nrmse"] == pytest.approx(np.sqrt(np.mean(r**2)) / np.max(np.abs(r)), rel=1e-2)
+    assert rows[0]["model_error"] != rows[2]["model_error"] and rows[0]["final_nrmse"] != rows[2]["final_nrmse"]

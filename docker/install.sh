@@ -14,7 +14,8 @@
 #      system's), `pip check`, the interfaces import, one offline experiment runs.
 #
 # Environment: ROS_DISTRO (jazzy | kilted, default jazzy), ILC_VENV (default <repo>/.venv/<distro>),
-# ILC_WS (default <repo>/ros2_ws/<distro>), ILC_APT (1 = run step 1), PYTHON (CPython 3.11 for step 2).
+# ILC_WS (default <repo>/ros2_ws/<distro>), ILC_APT (1 = run step 1), PYTHON (CPython 3.11 for step 2),
+# ILC_STEPS (default "venv build msgs verify": steps 2-5).
 set -euo pipefail
 root="$(cd "$(dirname "$(readlink -f "${BASH_SOURCE[0]}")")/.." && pwd)"
 distro="${ROS_DISTRO:-jazzy}"
@@ -113,8 +114,13 @@ if not os.path.realpath(ilc_msgs.srv.__file__).startswith(os.path.realpath(sys.a
   say "done: venv $venv, workspace $ws"
 }
 
-[ "${ILC_APT:-0}" = 1 ] && system_packages
-project_venv
-workspace
-apt_interfaces
-verify
+if [ "${ILC_APT:-0}" = 1 ]; then system_packages; fi
+for step in ${ILC_STEPS:-venv build msgs verify}; do
+  case "$step" in
+    venv) project_venv ;;
+    build) workspace ;;
+    msgs) apt_interfaces ;;
+    verify) verify ;;
+    *) fail "ILC_STEPS: unknown step '$step'; expected some of: venv build msgs verify" ;;
+  esac
+done

@@ -25,6 +25,7 @@ commands:
   monitor [NS] [--png FILE]               live trials of a learner (its learning_status)
   learner reset|hold|resume [NS]          call a running learner's services
   log info|replay|export|plot|reindex PATH  inspect, republish, export, plot, repair MCAP trial logs
+  study SPEC.yaml [-o results.csv]        Monte Carlo study on Dask workers (docs/study.md)
 """
 
 

@@ -212,8 +212,9 @@ def test_normal_stop_mid_run_is_quiet(procs, monitor, tmp_path, sig):
     from ilc_msgs.msg import Trial
 
     monitor.subscribe("/quiet/trial", Trial, TRIAL_QOS)
-    # no learner: a stale trial every 20 ms, so the signal lands while the trial thread publishes
-    plant = start(procs, tmp_path, "plant", "plant", "/quiet", {"plant": "lag", "feedforward_timeout": 0.02})
+    # no learner, a 1 ms timeout: the trial thread spends its time in the 20 ms printhead simulation and
+    # publishes after it, so the signal lands in a trial (it used to publish on the shut-down context: FATAL)
+    plant = start(procs, tmp_path, "plant", "printhead", "/quiet", {"feedforward_timeout": 0.001})
     monitor.wait_for(lambda: len(monitor.messages("/quiet/trial")) >= 20, 60, "20 trials")
     assert procs.stop(plant, sig) == 0
     text = log_text(tmp_path, "plant")

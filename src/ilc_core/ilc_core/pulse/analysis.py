@@ -9,7 +9,8 @@ M_i is affine in (P_i, A_i, B_i) for the constant L, so it holds for P(Delta) = 
 [I; Ar^T; B^T]^T M [I; Ar^T; B^T] = P - Ar P Ar^T - B B^T > 0 (the slack terms vanish) bounds the weighted
 Gramian (extraction 2.6, proof of Theorem 2). The certified number is max_i C P_i C^T at a point whose M_i
 have smallest eigenvalue above LMI_MARGIN times their norm, checked in numpy on matrices built here (not on
-the solver's expressions); the solver's objective is not used.
+the solver's expressions); the solver's objective is not used. The LMI is assembled in SCS's conic layout
+directly (_conic_data, no cvxpy compilation) and solved by sdp.solve_conic.
 
 A returned waveform is the filter's pulse response cut after K samples: u_K = F delta - q^-K F_tail delta with
 F_tail = (A_F, A_F b, C_F, C_F b), b = A_F^(K-1) B_F. Its error is e_K = e_F - q^-K e_t, e_F = (H(Delta) F -
@@ -134,7 +135,7 @@ def robust_h2(A, B, C, rate: float = 1.0, what: str = "analysis", start=None) ->
 
 
 def _layout(V: int, n: int):
-    """Variable offsets of x = [W, svec-free lower triangles of P_1..P_V, La (row-major), Lb, Lc, Ld]."""
+    """Variable offsets of x = [W, P_1..P_V (lower triangles, unscaled), La (row-major), Lb, Lc, Ld]."""
     tri = n * (n + 1) // 2
     P0 = 1
     La0 = P0 + V * tri

@@ -1,5 +1,7 @@
 """Shared SDP plumbing: solve with the package's interior-point method (ipm.py) where the problem is
 an LMI problem, else or on its failure with Clarabel (SCS as last fallback); report status and time.
+solve() takes a cvxpy problem (the synthesis LMIs); solve_conic() data already in SCS's layout (the analysis
+LMIs of analysis.py, assembled without cvxpy), with the same chain except the SCS step.
 
 Strict LMIs M > 0 are imposed as M >= eps I in scaled design units (extraction A9). A synthesis point is a
 bound only if its LMIs hold strictly at the solver's point (lmi_margin > 0 with a margin, design.py); the

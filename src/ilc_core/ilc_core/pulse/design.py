@@ -157,8 +157,9 @@ def _run_design(req, realisation, stage) -> dict:
     nominal = req.method == "nominal"
     A_c, B_c = (model.A_S0[None], model.B_S0[None]) if nominal else (model.A_S, model.B_S)
     try:
+        # Theorem 2's synthesis point certifies its own filter (eq. 21 = the analysis LMI): tried first
         cert = certify_waveform((sol.A, sol.B, sol.C, sol.D), A_c, B_c, model.C_S, (model.A_R, model.B_R, model.C_R),
-                                req.pulse_length)
+                                req.pulse_length, start=sol.raw.get("analysis_point"))
     except CertificateError as exc:
         raise DesignError(f"{req.method}: the returned pulse could not be certified: {exc}", sol.status) from None
     stage(f"returned samples certified ({cert.solver})")

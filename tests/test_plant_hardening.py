@@ -114,8 +114,6 @@ def test_restarted_plant_resynchronises_with_the_learner(procs, monitor, tmp_pat
     start(procs, tmp_path, "plant2", "plant", ns, params)
     monitor.wait_for(lambda: before + 6 in trials(monitor, ns), 60, "six trials of the restarted plant")
 
-    text = log_text(tmp_path, "plant2")
-    assert f"first trial {before + 1} (resynchronised with the latest Feedforward)" in text, text
     got = trials(monitor, ns)
     indices = [int(m.trial) for m in monitor.messages(f"{ns}/trial")]
     assert sorted(k for k in indices if k <= before + 6) == list(range(before + 7))  # none repeated, none skipped
@@ -126,6 +124,7 @@ def test_restarted_plant_resynchronises_with_the_learner(procs, monitor, tmp_pat
     nrmse = [status[k] for k in sorted(status)]
     assert all(b < a for a, b in zip(nrmse, nrmse[1:])), nrmse
     assert "already processed" not in log_text(tmp_path, "learner")
+    assert f"first trial {before + 1} (resynchronised with the latest Feedforward after" in log_text(tmp_path, "plant2")
 
 
 def test_resynchronisation_refuses_disagreeing_publishers(procs, monitor, tmp_path):
@@ -198,7 +197,7 @@ def test_simulation_failure_in_the_trial_thread_ends_the_node(procs, monitor, tm
     plant = start(procs, tmp_path, "plant", "plant", "/cp", {"plant": "cart-pendulum", "model_error": 0.5})
     assert plant.wait(60) == 1, log_text(tmp_path, "plant")
     text = log_text(tmp_path, "plant")
-    assert "first trial 0 (resynchronised with the latest Feedforward)" in text
+    assert "first trial 0 (resynchronised with the latest Feedforward after" in text
     [line] = [ln for ln in text.splitlines() if "trial loop stopped" in ln]
     assert line.startswith("[ERROR]") and "left the valid range" in line
     assert "Traceback" not in text and "FATAL" not in text

@@ -229,8 +229,8 @@ class PlantNode(Node):
         return k
 
     def _resync(self) -> tuple[int, str]:
-        deadline = time.monotonic() + self.timeout
-        give_up = time.monotonic() + NO_PUBLISHER_WAIT
+        t0 = time.monotonic()
+        deadline, give_up = t0 + self.timeout, t0 + NO_PUBLISHER_WAIT
         with self._cond:
             while self._running:
                 publishers = self.count_publishers(self._ff_topic)
@@ -240,13 +240,14 @@ class PlantNode(Node):
                     break
                 self._cond.wait(timeout=0.05)
             announced = sorted(set(self._announced))
+        waited = f"after {time.monotonic() - t0:.2f} s"
         if not announced:
-            return 0, "no Feedforward to resynchronise from"
+            return 0, f"no Feedforward to resynchronise from {waited}"
         if len(announced) > 1 and self.count_publishers(self._ff_topic) > 1:
             raise ParameterError(
                 f"cannot resynchronise: the publishers of {self._ff_topic} ({', '.join(self._publisher_names())}) "
                 f"announce trials {', '.join(map(str, announced))}; stop the foreign publisher or set start_trial")
-        return self._announced[-1], "resynchronised with the latest Feedforward"
+        return self._announced[-1], f"resynchronised with the latest Feedforward {waited}"
 
     def _publisher_names(self) -> list[str]:
         return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"

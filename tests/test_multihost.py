@@ -31,6 +31,7 @@ NS = "/lag"
 TRIALS = 10
 TILES = 25          # the lag reference repeated: N = 5000 samples, 120 kB of samples per Trial
 DS_PORT = 11811
+TOPICS = [f"{NS}/trial", f"{NS}/feedforward", f"{NS}/learning_status"]
 
 
 @pytest.fixture
@@ -83,11 +84,15 @@ def monitor_argv(count: int, timeout: float) -> list[str]:
 def run_graph(procs, lan, env, tmp_path, reference_file, logger_env=None, extra_observer=None) -> dict:
     """Logger on host logger (``env`` updated with ``logger_env``), learner on host learner, plant and the
     observer on host plant; returns the observer's rows, the bag summary and the eth0 counter increments
-    per host."""
+    per host.
+
+    The logger is given its topics: with topic discovery (its default) it subscribes when it sees a topic,
+    and a fast learner's first feedforwards (depth 1) can be gone by then on any network."""
     before = {h: lan.counters(h) for h in lan.hosts}
     ref = str(reference_file)
-    logger = start_in(procs, lan, "logger", node_command("trial_logger") + ros_args(
-        "", {"output": str(tmp_path / "bag"), "flush_period": 0.2}), {**env, **(logger_env or {})}, tmp_path, "logger")
+    logger_params = {"output": str(tmp_path / "bag"), "flush_period": 0.2, "topics": TOPICS}
+    logger = start_in(procs, lan, "logger", node_command("trial_logger") + ros_args("", logger_params),
+                      {**env, **(logger_env or {})}, tmp_path, "logger")
     learner = start_in(procs, lan, "learner", node_command("learner") + ros_args(
         NS, {"model": "lag", "law": "ptype", "reference_file": ref}), env, tmp_path, "learner")
     observer = procs.start(lan.prefix_command("plant") + monitor_argv(TRIALS, 90), env=env,
@@ -125,7 +130,10 @@ def check_learning(result, reference_file):
     bag = result["bag"]
     assert bag["complete"]
     counts = {t["topic"]: t["count"] for t in bag["topics"]}
-    assert counts == {f"{NS}/trial": TRIALS, f"{NS}/feedforward": TRIALS + 1, f"{NS}/learning_status": TRIALS}
+    # Feedforward 0 (published when the learner starts, depth 1) reaches the logger only when its
+    # subscription, made on discovering the topic, matches before feedforward 1 replaces it.
+    assert counts.pop(f"{NS}/feedforward") in (TRIALS, TRIALS + 1)
+    assert counts == {f"{NS}/trial": TRIALS, f"{NS}/learning_status": TRIALS}
     logged = bag["plants"][0]["trials"]
     assert not any(r["stale"] for r in logged)
     assert [r["feedforward_trial"] for r in logged] == list(range(TRIALS))
@@ -166,8 +174,9 @@ def test_discovery_server_graph_learns_and_hides_it_from_simple_discovery(lan, p
         outsiders.append(procs.start(lan.prefix_command("learner") + monitor_argv(1, 8), env=plain,
                                      stderr=open(tmp_path / "outsider.err", "w")))
 
-    # The logger finds its topics in the ROS graph; a plain discovery-server client only hears of the
-    # topics it has endpoints on, so the logger runs as a super client (the whole graph).
+    # The logger learns each topic's type from the ROS graph before it subscribes; a plain discovery-server
+    # client hears only of topics it already has endpoints on (never subscribes: 0 messages, measured),
+    # so the logger runs as a super client, which receives the whole graph.
     result = run_graph(procs, lan, env, tmp_path, reference_file, logger_env={"ROS_SUPER_CLIENT": "TRUE"},
                        extra_observer=simple_observer)
     assert server.poll() is None, (tmp_path / "server.log").read_text()

@@ -26,8 +26,8 @@ def test_groups_partition_the_channels_evenly(count, parts):
 
 
 def test_fleet_graph_gives_every_channel_its_namespace_seed_and_state_file(tmp_path):
-    nodes, hosts = graph_spec.fleet_graph(5, "ptype", 7, str(tmp_path), seed=10, processes=2, threads=3,
-                                          reference_file="/r.npy")
+    nodes, hosts = graph_spec.fleet_graph(5, "ptype", 7, str(tmp_path), seed=10, processes=2, executor="multi",
+                                          threads=3, reference_file="/r.npy")
     learners = [n for n in nodes if n.role == "learner"]
     plants = [n for n in nodes if n.role == "plant"]
     assert [n.role for n in nodes].count("trial_logger") == 1 and len(learners) == len(plants) == 5
@@ -37,12 +37,13 @@ def test_fleet_graph_gives_every_channel_its_namespace_seed_and_state_file(tmp_p
     assert all(n.parameters["reference_file"] == "/r.npy" for n in learners + plants)
     for role, exe in (("learner_host", "learners"), ("plant_host", "plants")):
         mine = [h for h in hosts if h.role == role]
-        assert exe in NODES and all(h.executable == exe and h.threads == 3 for h in mine)
+        assert exe in NODES and all(h.executable == exe and (h.executor, h.threads) == ("multi", 3) for h in mine)
         assert sorted(ns for h in mine for ns in h.namespaces) == [n.namespace for n in learners]
     document = graph_spec.params_document(nodes)
     assert {f"/fleet/c002/{x}" for x in ("learner", "plant")} <= set(document)
     args = hosts[0].arguments("/p.yaml")
-    assert args == ["/fleet/c000", "/fleet/c001", "--threads", "3", "--ros-args", "--params-file", "/p.yaml"]
+    assert args == ["/fleet/c000", "/fleet/c001", "--executor", "multi", "--threads", "3", "--ros-args",
+                    "--params-file", "/p.yaml"]
 
 
 def test_fleet_graph_refuses_an_empty_fleet(tmp_path):

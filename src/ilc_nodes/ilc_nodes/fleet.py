@@ -7,13 +7,19 @@ K = 64 channels are a handful of Python interpreters instead of 128. The nodes a
 ones (ilc_nodes.learner_node.LearnerNode, sim_plants.nodes.plant_node.PlantNode), each with its
 own namespace, parameters and (learner) state file. Usage::
 
-    learners /fleet/c000 /fleet/c001 [--threads T] --ros-args --params-file fleet.yaml
-    plants /fleet/c000 /fleet/c001 [--threads T] --ros-args --params-file fleet.yaml
+    learners /fleet/c000 /fleet/c001 [--executor events|single|multi] [--threads T] [--log-trials]
+        --ros-args --params-file fleet.yaml
+    plants /fleet/c000 /fleet/c001 [--executor events|single|multi] --ros-args --params-file fleet.yaml
 
 The namespaces come first; each node takes its parameters from the parameter file's section of
 its full name (``/fleet/c000/learner``, ``/fleet/c000/plant``; ilc_nodes.graph_spec writes it).
-``--threads 1`` (default) spins every node in one SingleThreadedExecutor, more threads use a
-MultiThreadedExecutor (measured in bench/bench_fleet.py). A bad parameter of any node is a
+Every node of a host spins in one executor: a SingleThreadedExecutor by default, a
+MultiThreadedExecutor, or rclpy's experimental EventsExecutor (C++; less CPU per trial, but
+whole learner hosts stopped taking trials in K = 64 runs here, docs/nodes.md); the Python
+executors rebuild their wait set over every node's entities at each wake-up. bench/bench_fleet.py
+measures the three.
+After start-up a learner logs warnings and errors only (a fleet's per-trial lines are noise
+next to its learning_status topics); ``--log-trials`` keeps its INFO line per trial. A bad parameter of any node is a
 start-up error of the host: ``learners: /fleet/c003: <reason>`` on stderr, exit status 1.
 A plant whose truth simulation fails ends alone (its ERROR line); the host goes on with the
 others and exits with status 1 when it stops.
@@ -28,7 +34,10 @@ import threading
 import rclpy
 from ilc_topics.parameters import init_or_exit
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
+
+EXECUTORS = ("single", "multi", "events")
 
 
 class _InNamespace(Node):
@@ -67,8 +76,12 @@ def parse(program: str, argv: list[str]) -> argparse.Namespace:
     """The host's own arguments (those before --ros-args): namespaces and executor threads."""
     p = argparse.ArgumentParser(prog=program, description=__doc__.split("\n\n")[0])
     p.add_argument("namespaces", nargs="+", metavar="NAMESPACE", help="absolute namespace of each channel")
-    p.add_argument("--threads", type=int, default=1,
-                   help="executor threads (1 = one SingleThreadedExecutor; default 1)")
+    p.add_argument("--executor", choices=EXECUTORS, default="single",
+                   help="single: SingleThreadedExecutor (default), multi: MultiThreadedExecutor with --threads "
+                        "threads, events: rclpy's experimental EventsExecutor (docs/nodes.md: it stalled here)")
+    p.add_argument("--threads", type=int, default=2, help="threads of the multi executor (default 2)")
+    p.add_argument("--log-trials", action="store_true",
+                   help="learners: keep the INFO line per trial (default: warnings and errors only after start-up)")
     args = p.parse_args(argv)
     bad = [ns for ns in args.namespaces if not ns.startswith("/")]
     if bad:
@@ -80,8 +93,13 @@ def parse(program: str, argv: list[str]) -> argparse.Namespace:
     return args
 
 
-def executor_for(threads: int):
-    return SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
+def executor_for(kind: str, threads: int):
+    """The host's executor (bench/bench_fleet.py measures the three)."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor() if kind == "single" else MultiThreadedExecutor(num_threads=threads)
 
 
 def build(make, namespaces: list[str]) -> list:
@@ -110,11 +128,13 @@ def host_learners(args=None) -> int:
     nodes = []
     try:
         nodes = build(learner_in, opts.namespaces)
-        executor = executor_for(opts.threads)
+        executor = executor_for(opts.executor, opts.threads)
         for node in nodes:
             executor.add_node(node)
+            if not opts.log_trials:
+                node.get_logger().set_level(LoggingSeverity.WARN)
         nodes[0].get_logger().info(f"learner host: {len(nodes)} learners ({opts.namespaces[0]} .. "
-                                   f"{opts.namespaces[-1]}), {opts.threads} executor thread(s)")
+                                   f"{opts.namespaces[-1]}), {opts.executor} executor")
         executor.spin()
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -137,7 +157,7 @@ def host_plants(args=None) -> int:
     nodes, workers = [], []
     try:
         nodes = build(plant_in, opts.namespaces)
-        executor = executor_for(opts.threads)
+        executor = executor_for(opts.executor, opts.threads)
         for node in nodes:
             executor.add_node(node)
             workers.append(threading.Thread(target=node.loop, name=f"trials {node.get_namespace()}", daemon=True))

@@ -109,11 +109,13 @@ class HostSpec:
     role: str                 # learner_host | plant_host
     executable: str           # learners | plants
     namespaces: tuple[str, ...]
-    threads: int = 1          # executor threads
+    executor: str = "single"  # single | multi | events (ilc_nodes.fleet)
+    threads: int = 2          # threads of the multi executor
 
     def arguments(self, params_file: str) -> list[str]:
-        """argv after the executable: the namespaces, the threads, the fleet's parameter file."""
-        return [*self.namespaces, "--threads", str(self.threads), "--ros-args", "--params-file", params_file]
+        """argv after the executable: the namespaces, the executor, the fleet's parameter file."""
+        return [*self.namespaces, "--executor", self.executor, "--threads", str(self.threads), "--ros-args",
+                "--params-file", params_file]
 
 
 def fleet_namespace(index: int) -> str:
@@ -129,7 +131,8 @@ def groups(count: int, parts: int) -> list[range]:
 
 def fleet_graph(count: int, law: str, trials: int, log_dir: str, *, plant: str = "lag", model_file: str | None = None,
                 reference_file: str = "", seed: int = 0, law_options: str = "{}", processes: int = 2,
-                threads: int = 1, trial_period: float = 0.0) -> tuple[list[NodeSpec], list[HostSpec]]:
+                executor: str = "single", threads: int = 2,
+                trial_period: float = 0.0) -> tuple[list[NodeSpec], list[HostSpec]]:
     """The nodes of `ilc demo --fleet COUNT` and the processes hosting them.
 
     Channel i (namespace /fleet/c<iii>) is a plant ``plant`` (or the description file's) with
@@ -160,7 +163,7 @@ def fleet_graph(count: int, law: str, trials: int, log_dir: str, *, plant: str =
     hosts = []
     for role, exe in (("learner_host", "learners"), ("plant_host", "plants")):
         for j, g in enumerate(groups(count, processes)):
-            hosts.append(HostSpec(f"{exe} {j}", role, exe, tuple(spaces[i] for i in g), threads))
+            hosts.append(HostSpec(f"{exe} {j}", role, exe, tuple(spaces[i] for i in g), executor, threads))
     return nodes, hosts
 
 

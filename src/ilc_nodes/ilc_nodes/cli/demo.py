@@ -109,8 +109,10 @@ def register(sub):
     f.add_argument("--fleet-processes", type=int, default=2, metavar="P",
                    help="learner host processes (and as many plant host processes) sharing the K channels "
                         "(default 2)")
-    f.add_argument("--threads", type=int, default=1,
-                   help="executor threads per host process (1 = one SingleThreadedExecutor; default 1)")
+    f.add_argument("--executor", choices=("single", "multi", "events"), default="single",
+                   help="executor of each host process: SingleThreadedExecutor (default), MultiThreadedExecutor or "
+                        "rclpy's experimental EventsExecutor (docs/nodes.md, 'Many channels (fleet)')")
+    f.add_argument("--threads", type=int, default=2, help="threads of the multi executor (default 2)")
     f.add_argument("--reference", default="", metavar="FILE",
                    help="fleet: reference samples (.csv or .npy) of every channel (default: the plant's)")
     f.add_argument("--trial-period", type=float, default=0.0, metavar="S",
@@ -354,7 +356,7 @@ def run_fleet(args):
     nodes, host_list = fleet_graph(args.fleet, law, args.trials, str(log_dir), plant=plant,
                                    model_file=args.model_file, reference_file=reference, seed=args.seed,
                                    law_options=args.law_options, processes=args.fleet_processes,
-                                   threads=args.threads, trial_period=args.trial_period)
+                                   executor=args.executor, threads=args.threads, trial_period=args.trial_period)
     params = log_dir / "fleet.yaml"
     params.write_text(yaml.safe_dump(params_document(nodes), sort_keys=True))
     hosts = {h.label: h for h in host_list}

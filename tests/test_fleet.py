@@ -146,7 +146,9 @@ def test_sigkill_of_a_learner_host_leaves_the_others_learning_and_its_channels_r
     assert out["restarts"] == [{"host": "learners 1", "signal": 9, "namespaces": ["/fleet/c002", "/fleet/c003"]}]
     assert all(c["last_trial"] == trials - 1 for c in out["channels"])
     restarted = (log / "processes" / "learners_1_restart_1.log").read_text()
-    assert "/fleet/c002" in restarted and "resumed from" in restarted
+    assert "learner host: 2 learners (/fleet/c002 .. /fleet/c003)" in restarted
+    for c in ("c002", "c003"):
+        assert any(f"[fleet.{c}.learner]" in line and "resumed from" in line for line in restarted.splitlines())
     trials_logged = bag_trials(log / "bag")
     for i in range(4):
         msgs = trials_logged[f"/fleet/c{i:03d}/trial"]
@@ -168,7 +170,7 @@ def test_sigkill_of_a_learner_host_leaves_the_others_learning_and_its_channels_r
 @pytest.mark.timeout(120)
 def test_fleet_bad_options_are_one_line_errors(ros_env, tmp_path):
     for args, text in ((["--fleet", "-2"], "--fleet must be >= 1"),
-                       (["--fleet", "2", "--fleet-processes", "0"], "--fleet-processes must be >= 1"),
+                       (["--fleet", "2", "--fleet-processes", "-1"], "--fleet-processes must be >= 1"),
                        (["--fleet", "2", "--reference", str(tmp_path / "none.npy")], "no such file"),
                        (["--fleet", "2", "--plant", "nope"], "not available"),
                        (["--fleet", "2", "--law", "ililc"], "ililc")):

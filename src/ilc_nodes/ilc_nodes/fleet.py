@@ -129,12 +129,13 @@ def host_learners(args=None) -> int:
     try:
         nodes = build(learner_in, opts.namespaces)
         executor = executor_for(opts.executor, opts.threads)
+        nodes[0].get_logger().info(f"learner host: {len(nodes)} learners ({opts.namespaces[0]} .. "
+                                   f"{opts.namespaces[-1]}), {opts.executor} executor"
+                                   + ("" if opts.log_trials else "; warnings and errors only from now on"))
         for node in nodes:
             executor.add_node(node)
             if not opts.log_trials:
                 node.get_logger().set_level(LoggingSeverity.WARN)
-        nodes[0].get_logger().info(f"learner host: {len(nodes)} learners ({opts.namespaces[0]} .. "
-                                   f"{opts.namespaces[-1]}), {opts.executor} executor")
         executor.spin()
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):

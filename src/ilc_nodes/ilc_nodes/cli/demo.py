@@ -21,6 +21,7 @@ from ilc_nodes.cli.common import CommandError
 
 STATE_NAMES = {0: "learning", 1: "converged", 2: "diverging", 3: "held"}
 MAX_RESTARTS = 3  # per learner host of a fleet
+CHANNELS_PER_HOST = 16  # default fleet split: K = 64 on 4 + 4 host processes (bench/bench_fleet.py)
 
 
 def default_plant() -> str:
@@ -106,9 +107,9 @@ def register(sub):
     f.add_argument("--fleet", type=int, default=0, metavar="K",
                    help="start K independent plant/learner channels in /fleet/c000 .. (lag, another built-in plant "
                         "with one channel, or --model-file) plus one trial logger")
-    f.add_argument("--fleet-processes", type=int, default=2, metavar="P",
+    f.add_argument("--fleet-processes", type=int, default=0, metavar="P",
                    help="learner host processes (and as many plant host processes) sharing the K channels "
-                        "(default 2)")
+                        f"(default: one per {CHANNELS_PER_HOST} channels)")
     f.add_argument("--executor", choices=("single", "multi", "events"), default="single",
                    help="executor of each host process: SingleThreadedExecutor (default), MultiThreadedExecutor or "
                         "rclpy's experimental EventsExecutor (docs/nodes.md, 'Many channels (fleet)')")
@@ -259,7 +260,7 @@ def fleet_problem(args) -> tuple[str, object]:
 
     from sim_plants.registry import PLANTS, get_setup
 
-    checks = [(args.fleet >= 1, "--fleet must be >= 1"), (args.fleet_processes >= 1, "--fleet-processes must be >= 1"),
+    checks = [(args.fleet >= 1, "--fleet must be >= 1"), (args.fleet_processes >= 0, "--fleet-processes must be >= 1"),
               (args.threads >= 1, "--threads must be >= 1"),
               (math.isfinite(args.trial_period) and args.trial_period >= 0, "--trial-period must be a time >= 0 s")]
     for ok, text in checks:
@@ -348,6 +349,7 @@ def run_fleet(args):
     from ilc_nodes.graph_spec import fleet_graph, params_document
 
     plant, setup = fleet_problem(args)
+    processes = args.fleet_processes or -(-args.fleet // CHANNELS_PER_HOST)
     law = args.law or setup.default_law
     reference = str(pathlib.Path(args.reference).resolve()) if args.reference else ""
     with stage("demo", f"building law {law} for {plant}", args.json):
@@ -355,7 +357,7 @@ def run_fleet(args):
     log_dir = log_directory(args.log, f"fleet{args.fleet}_{plant}")
     nodes, host_list = fleet_graph(args.fleet, law, args.trials, str(log_dir), plant=plant,
                                    model_file=args.model_file, reference_file=reference, seed=args.seed,
-                                   law_options=args.law_options, processes=args.fleet_processes,
+                                   law_options=args.law_options, processes=processes,
                                    executor=args.executor, threads=args.threads, trial_period=args.trial_period)
     params = log_dir / "fleet.yaml"
     params.write_text(yaml.safe_dump(params_document(nodes), sort_keys=True))
@@ -394,7 +396,7 @@ def run_fleet(args):
                 graph.start(h.label, h.executable, h.arguments(str(params)))
         if not args.json:
             print(f"demo: fleet of {args.fleet} {plant} channels (/fleet/c000 ..), law {law}, {args.trials} trials, "
-                  f"{args.fleet_processes} learner + {args.fleet_processes} plant processes, ROS_DOMAIN_ID "
+                  f"{len(host_list) // 2} learner + {len(host_list) // 2} plant processes, ROS_DOMAIN_ID "
                   f"{env['ROS_DOMAIN_ID']}, log {log_dir}", flush=True)
         while not progress.done():
             rclpy.spin_once(node, timeout_sec=0.1)

@@ -104,7 +104,9 @@ def one_host(plant, trials, ref, base_env, work) -> dict:
 
 
 def three_hosts(plant, trials, ref, base_env, work, discovery_server: bool) -> dict:
-    from ros_support.netns import Lan, discovery_server_command, remove_stale, udp_only_env
+    from ros_support.netns import Lan, remove_stale, udp_only_env
+
+    from ilc_nodes.cli.discovery import server_command
 
     remove_stale()
     env = udp_only_env(dict(base_env, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET"), work)
@@ -112,7 +114,7 @@ def three_hosts(plant, trials, ref, base_env, work, discovery_server: bool) -> d
         server, logger_env = None, None
         if discovery_server:
             address = lan.address("logger")
-            argv, extra = discovery_server_command(0, address, 11811)
+            argv, extra = server_command(0, address, 11811)
             env["ROS_DISCOVERY_SERVER"] = f"{address}:11811"
             server = subprocess.Popen(lan.prefix_command("logger") + argv, env={**env, **extra},
                                       stdout=open(work / "server.log", "w"), stderr=subprocess.STDOUT,

@@ -13,6 +13,7 @@ Namespaces that cannot be created fail the test (NetnsError), they never skip it
 from __future__ import annotations
 
 import json
+import pathlib
 import random
 import signal
 import subprocess
@@ -20,7 +21,7 @@ import sys
 
 import numpy as np
 import pytest
-from ros_support.netns import Lan, discovery_server_command, list_namespaces, remove_stale, udp_only_env
+from ros_support.netns import Lan, list_namespaces, remove_stale, udp_only_env
 
 from ilc_nodes import logview
 from ilc_nodes.graph import node_command, ros_args
@@ -31,6 +32,7 @@ NS = "/lag"
 TRIALS = 10
 TILES = 25          # the lag reference repeated: N = 5000 samples, 120 kB of samples per Trial
 DS_PORT = 11811
+ILC = pathlib.Path(__file__).resolve().parents[1] / "ilc"
 TOPICS = [f"{NS}/trial", f"{NS}/feedforward", f"{NS}/learning_status"]
 
 
@@ -162,10 +164,10 @@ def test_plant_learner_logger_on_three_hosts_learn_as_offline(lan, procs, ros_en
 def test_discovery_server_graph_learns_and_hides_it_from_simple_discovery(lan, procs, ros_env, tmp_path,
                                                                           reference_file):
     server_ip = lan.address("logger")
-    argv, extra = discovery_server_command(0, server_ip, DS_PORT)
     env = net_env(ros_env, tmp_path, discovery_server=f"{server_ip}:{DS_PORT}")
-    server = procs.start(lan.prefix_command("logger") + argv, env={**env, **extra},
-                         stdout=open(tmp_path / "server.log", "w"))
+    server = procs.start(lan.prefix_command("logger") + [str(ILC), "discovery-server", "--ip", server_ip,
+                                                         "--port", str(DS_PORT)],
+                         env=env, stdout=open(tmp_path / "server.log", "w"))
     outsiders = []
 
     def simple_observer():

@@ -22,7 +22,6 @@ import pathlib
 import re
 import shutil
 import subprocess
-import sys
 
 PREFIX = "ilcmh"
 SUBNET = "10.231.0"          # hosts get SUBNET.1, .2, ... /24 (only inside the private bridge)
@@ -199,15 +198,3 @@ def udp_only_env(env: dict, directory) -> dict:
     return out
 
 
-def discovery_server_command(server_id: int, address: str, port: int) -> tuple[list[str], dict]:
-    """(argv, extra environment) of the Fast DDS discovery server of the venv listening on
-    ``address``:``port`` (UDP). The wheel's binary has no RPATH: its libraries (libfastrtps, libfastcdr in
-    the venv's lib/, tinyxml2 and OpenSSL in the ros_fastrtps wheel's .libs) go on LD_LIBRARY_PATH."""
-    prefix = pathlib.Path(sys.prefix)
-    exe = prefix / "bin" / "fast-discovery-server"
-    if not exe.is_file():
-        raise NetnsError(f"{exe} not found: the ros-fastrtps wheel of this venv ships no discovery server")
-    libs = [prefix / "lib", *sorted(prefix.glob("lib/python3*/site-packages/ros_fastrtps.libs"))]
-    old = os.environ.get("LD_LIBRARY_PATH", "")
-    ld = ":".join([str(p) for p in libs] + ([old] if old else []))
-    return [str(exe), "-i", str(server_id), "-l", address, "-p", str(port)], {"LD_LIBRARY_PATH": ld}

@@ -7,7 +7,7 @@ import importlib.util
 import os
 import sys
 
-from ilc_nodes.cli import demo, experiment, identify, laws, learner, log, model, monitor, run, study
+from ilc_nodes.cli import demo, discovery, experiment, identify, laws, learner, log, model, monitor, run, study
 from ilc_nodes.cli.common import CommandError, not_built
 
 DESCRIPTION = """\
@@ -22,6 +22,7 @@ commands:
   pulse design|request|sweep              robust actuation pulses for the inkjet channel
   demo                                    start plant, learner, pulse server and logger
   run NODE [--ros-args ...]               start one node (the local `ros2 run`)
+  discovery-server --ip ADDRESS          Fast DDS discovery server (several hosts without multicast)
   monitor [NS] [--png FILE]               live trials of a learner (its learning_status)
   learner reset|hold|resume [NS]          call a running learner's services
   log info|replay|export|plot|reindex PATH  inspect, republish, export, plot, repair MCAP trial logs
@@ -47,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.register(sub)
     run.register(sub)
     monitor.register(sub)
+    discovery.register(sub)
     learner.register(sub)
     log.register(sub)
     identify.register(sub)

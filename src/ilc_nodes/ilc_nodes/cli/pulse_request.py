@@ -35,7 +35,7 @@ def build_request(args):
     req.voltage_limit = float(_get(args, "voltage_limit", default=0.0))
     vertices = _get(args, "vertices", default=None)
     if vertices:
-        from ilc_nodes.cli.pulse import read_vertices
+        from ilc_nodes.cli.pulse_files import read_vertices
         from sim_plants.inkjet.channel import vertex_models
 
         vnum, vden = vertex_models(read_vertices(vertices))
@@ -43,7 +43,7 @@ def build_request(args):
         req.vertex_numerators, req.vertex_denominators = vnum.ravel().tolist(), vden.ravel().tolist()
     ref = _get(args, "reference", default=None)
     if ref:
-        from ilc_nodes.cli.pulse import read_reference
+        from ilc_nodes.cli.pulse_files import read_reference
 
         req.reference = read_reference(ref).tolist()
     return req

@@ -230,3 +230,33 @@ def test_logger_sigkill_leaves_bag_readable_to_last_chunk(procs, graph, tmp_path
     rb = read_with_rosbags(out)
     assert [m.trial for t, m in rb if t == "/lag/trial"] == mc_trials
     assert len(read_with_mcap(out)) == len(rb) == len(result.messages)
+
+
+def test_topics_added_while_another_thread_writes_keep_the_bag_consistent(tmp_path):
+    """The trial logger registers topics on its executor thread while its writer thread writes and
+    flushes (ilc demo --fleet: a topic per channel): every channel record precedes its messages."""
+    import threading
+
+    from ilc_nodes.bag import BagWriter, read_bag
+
+    w = BagWriter(tmp_path / "bag", chunk_size=1 << 12)
+    first = w.add_topic("/c000/trial", "ilc_msgs/msg/Trial")
+    payload = bytes(range(256)) * 8
+    ids = []
+
+    def add_topics():
+        for i in range(1, 200):
+            ids.append(w.add_topic(f"/c{i:03d}/trial", "ilc_msgs/msg/Trial"))
+
+    adder = threading.Thread(target=add_topics)
+    adder.start()
+    n = 0
+    while adder.is_alive() or n < 400:
+        w.write(ids[-1] if ids and n % 2 else first, payload, 10**9 + n)
+        n += 1
+        if n % 50 == 0:
+            w.flush()
+    adder.join()
+    w.close()
+    result = read_bag(tmp_path / "bag")
+    assert result.complete and len(result.messages) == n and len(result.topics) == 200

@@ -26,6 +26,7 @@ import os
 import pathlib
 import re
 import struct
+import threading
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -333,7 +334,11 @@ class _McapWriter:
 
 
 class BagWriter:
-    """Writes raw CDR messages to a rosbag2-compatible MCAP bag directory."""
+    """Writes raw CDR messages to a rosbag2-compatible MCAP bag directory.
+
+    Thread-safe: the trial logger registers topics on its executor thread while its writer thread
+    writes and flushes; one lock orders them (a channel record always precedes its messages).
+    """
 
     def __init__(self, directory, compression: str = "zstd", chunk_size: int = 4 << 20):
         self.directory = pathlib.Path(directory)
@@ -352,6 +357,7 @@ class BagWriter:
         self.bytes_written = 0
         self.closed = False
         self.error = ""  # why writing stopped (BagWriteError's message), "" while it works
+        self._lock = threading.RLock()
         self._create(chunk_size)
         self._mark_consistent()
 
@@ -371,33 +377,35 @@ class BagWriter:
             raise BagWriteError(f"cannot create bag {self.path}: {exc.strerror or exc}", 0) from None
 
     def add_topic(self, topic: str, msgtype: str, offered_qos: str | None = None) -> int:
-        if topic in self.topics:
-            return self.topics[topic]["id"]
-        if msgtype not in self._schemas:
-            self._schemas[msgtype] = self._writer.register_schema(
-                name=msgtype, encoding="ros2msg", data=full_definition(msgtype).encode())
-        qos = offered_qos if offered_qos is not None else qos_yaml()
-        cid = self._writer.register_channel(topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
-                                            metadata={"offered_qos_profiles": qos})
-        entry = {"id": cid, "type": msgtype, "qos": qos, "count": 0}
-        self.topics[topic] = entry
-        self._channels[cid] = entry
-        return cid
+        with self._lock:
+            if topic in self.topics:
+                return self.topics[topic]["id"]
+            if msgtype not in self._schemas:
+                self._schemas[msgtype] = self._writer.register_schema(
+                    name=msgtype, encoding="ros2msg", data=full_definition(msgtype).encode())
+            qos = offered_qos if offered_qos is not None else qos_yaml()
+            cid = self._writer.register_channel(topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
+                                                metadata={"offered_qos_profiles": qos})
+            entry = {"id": cid, "type": msgtype, "qos": qos, "count": 0}
+            self.topics[topic] = entry
+            self._channels[cid] = entry
+            return cid
 
     def write(self, channel_id: int, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Add one message (written out when its chunk is full). Raises BagWriteError."""
-        self._check_open()
-        entry = self._channels[channel_id]
-        entry["count"] += 1
-        try:
-            self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
-                                     publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
-                                     sequence=entry["count"] - 1)
-        except OSError as exc:
-            raise self._fail(exc) from None
-        self.bytes_written += len(data)
-        self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
-        self.end_ns = max(self.end_ns, log_time_ns)
+        with self._lock:
+            self._check_open()
+            entry = self._channels[channel_id]
+            entry["count"] += 1
+            try:
+                self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
+                                         publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+                                         sequence=entry["count"] - 1)
+            except OSError as exc:
+                raise self._fail(exc) from None
+            self.bytes_written += len(data)
+            self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
+            self.end_ns = max(self.end_ns, log_time_ns)
 
     @property
     def message_count(self) -> int:
@@ -405,34 +413,36 @@ class BagWriter:
 
     def flush(self, sync: bool = False) -> None:
         """Close the open chunk, write it out, and update metadata.yaml. Raises BagWriteError."""
-        self._check_open()
-        try:
-            self._writer.flush()
-            if sync:
-                os.fsync(self._fh.fileno())
-            self._write_metadata()
-        except OSError as exc:
-            raise self._fail(exc) from None
-        self._mark_consistent()
+        with self._lock:
+            self._check_open()
+            try:
+                self._writer.flush()
+                if sync:
+                    os.fsync(self._fh.fileno())
+                self._write_metadata()
+            except OSError as exc:
+                raise self._fail(exc) from None
+            self._mark_consistent()
 
     def close(self) -> None:
         """Write the summary and footer, fsync, the final metadata.yaml. Does nothing after a
         write error. Raises BagWriteError if one of these last writes fails."""
-        if self.closed:
-            return
-        try:
-            self._writer.finish()
-            os.fsync(self._fh.fileno())
-        except OSError as exc:
-            raise self._fail(exc) from None
-        self._fh.close()
-        self.closed = True
-        try:
-            self._write_metadata()
-        except OSError as exc:  # the .mcap file is complete: keep it, say how to renew metadata.yaml
-            self.error = (f"cannot write {self.directory / 'metadata.yaml'}: {exc.strerror or exc}; the .mcap file is "
-                          f"complete, `ilc log reindex {self.directory}` rewrites metadata.yaml")
-            raise BagWriteError(self.error, 0) from None
+        with self._lock:
+            if self.closed:
+                return
+            try:
+                self._writer.finish()
+                os.fsync(self._fh.fileno())
+            except OSError as exc:
+                raise self._fail(exc) from None
+            self._fh.close()
+            self.closed = True
+            try:
+                self._write_metadata()
+            except OSError as exc:  # the .mcap file is complete: keep it, say how to renew metadata.yaml
+                self.error = (f"cannot write {self.directory / 'metadata.yaml'}: {exc.strerror or exc}; the .mcap "
+                              f"file is complete, `ilc log reindex {self.directory}` rewrites metadata.yaml")
+                raise BagWriteError(self.error, 0) from None
 
     def _check_open(self) -> None:
         if self.closed:

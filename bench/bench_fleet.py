@@ -14,7 +14,7 @@ runs T trials as fast as its feedforward arrives. Measured from the bag and /pro
 - with --profile: the top functions (own time) of learner host 0 and plant host 0 under cProfile.
 
 Usage: python bench/bench_fleet.py [--counts 8,32,64] [--trials T] [--samples N] [--processes P]
-       [--executor events|single|multi] [--variants] [--profile] [--bag-lock]
+       [--executor events|single|multi] [--variants] [--profile]
 --variants also runs the largest K with P = 1 and 4, with the other executors and without state files.
 """
 
@@ -62,31 +62,10 @@ def proc_figures(pid: int) -> tuple[float, float]:
     return rss_kb / 1024, (int(fields[11]) + int(fields[12])) / CLK
 
 
-# --bag-lock: the trial logger with one lock around BagWriter.add_topic/write/flush/close. Without it the
-# discovery timer (executor thread) registers a channel in the open chunk while the writer thread
-# compresses it ("zstd: Src size is incorrect", a dead writer; or a message before its channel
-# record): topics keep appearing while other channels' trials flow, which a fleet does for seconds.
-LOCKED_LOGGER = """import functools, sys, threading
-from ilc_nodes import bag
-lock = threading.RLock()
-def locked(f):
-    @functools.wraps(f)
-    def g(*a, **k):
-        with lock:
-            return f(*a, **k)
-    return g
-for name in ("add_topic", "write", "flush", "close"):
-    setattr(bag.BagWriter, name, locked(getattr(bag.BagWriter, name)))
-from ilc_nodes.trial_logger_node import main
-main()
-"""
-
-
-def logger_command(parameters: dict, bag_lock: bool) -> list[str]:
+def logger_command(parameters: dict) -> list[str]:
     from ilc_nodes.graph import node_command, ros_args
 
-    head = [sys.executable, "-c", LOCKED_LOGGER] if bag_lock else node_command("trial_logger")
-    return head + ros_args("", parameters)
+    return node_command("trial_logger") + ros_args("", parameters)
 
 
 def host_command(host, params: str, profile: pathlib.Path | None, log_trials: bool) -> list[str]:
@@ -184,7 +163,7 @@ def logger_counts(log: pathlib.Path) -> dict:
 
 
 def run_fleet(count, trials, reference, processes, executor, env, work: pathlib.Path, profile: bool,
-              bag_lock: bool, state_files: bool = True, log_trials: bool = False) -> dict:
+              state_files: bool = True, log_trials: bool = False) -> dict:
     from ilc_topics.qos import STATUS_QOS
 
     from ilc_msgs.msg import LearningStatus
@@ -200,7 +179,7 @@ def run_fleet(count, trials, reference, processes, executor, env, work: pathlib.
                 n.parameters["state_file"] = ""
     params = work / "fleet.yaml"
     params.write_text(yaml.safe_dump(params_document(nodes)))
-    logger = start(logger_command(nodes[0].parameters, bag_lock), env, work / "logger.log")
+    logger = start(logger_command(nodes[0].parameters), env, work / "logger.log")
     monitor = Monitor(int(env["ROS_DOMAIN_ID"]), "bench_fleet")
     topics = [f"{n.namespace}/learning_status" for n in nodes if n.role == "learner"]
     for t in topics:  # progress: the learners' LearningStatus (small messages)
@@ -251,8 +230,6 @@ def main() -> int:
     parser.add_argument("--variants", action="store_true",
                         help="also the largest K with P = 1 and 4, the other executors and without state files")
     parser.add_argument("--profile", action="store_true", help="cProfile host 0 of each kind (largest K)")
-    parser.add_argument("--bag-lock", action="store_true",
-                        help="run the trial logger with a lock around its bag writer (see LOCKED_LOGGER)")
     args = parser.parse_args()
     counts = [int(c) for c in args.counts.split(",")]
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 232)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -273,14 +250,13 @@ def main() -> int:
         if args.profile:
             plan.append((counts[-1], args.processes, "single", True, True))  # cProfile sees the Python executor
         for i, (c, p, t, prof, state) in enumerate(plan):
-            run = run_fleet(c, args.trials, reference, p, t, env, tmp / f"run{i}", prof, args.bag_lock, state)
+            run = run_fleet(c, args.trials, reference, p, t, env, tmp / f"run{i}", prof, state)
             run["profiled"] = prof
             runs.append(run)
             print(f"bench_fleet: K={c} P={p} {t} executor{'' if state else ', no state files'}"
                   f"{' (profiled)' if prof else ''}: {run.get('trials_per_second', 0):.0f} trials/s",
                   file=sys.stderr, flush=True)
     print(json.dumps({"samples": args.samples, "cores": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
-                      "bag_lock": args.bag_lock,
                       "runs": runs}))
     return 0
 

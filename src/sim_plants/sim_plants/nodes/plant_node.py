@@ -49,6 +49,7 @@ from sim_plants.registry import get_setup
 
 NO_PUBLISHER_WAIT = 0.5  # [s] resynchronisation gives up this early when nobody publishes feedforward
 PUBLISHER_CHECK_PERIOD = 1.0  # [s] how often the publishers of feedforward are counted
+ACK_POLL = 0.05  # [s] how often a wait for acknowledgements looks at a stop request
 
 
 class SimulationError(RuntimeError):
@@ -99,6 +100,8 @@ class PlantNode(Node):
         self.rejected = 0
         self.startup_pulse: np.ndarray | None = None  # trial 0's input when pulse_method is set
         self._ff_publishers: list[str] = []
+        self._unacked = 0  # Trials published since every subscriber last had them all
+        self._ack_gate = True  # False after a subscriber failed to acknowledge in time
 
         self.pub = self.create_publisher(Trial, "trial", TRIAL_QOS)
         self.create_subscription(Feedforward, FEEDFORWARD_TOPIC, self._on_feedforward, FEEDFORWARD_SUB_QOS)
@@ -280,12 +283,43 @@ class PlantNode(Node):
         msg.reference = self._reference_field
         msg.input = to_array(result.input)
         msg.output = to_array(result.output)
+        self._await_acks(k)
         self.pub.publish(msg)
         if stale:
             self.get_logger().warning(f"trial {k}: no feedforward for it within {self.timeout:g} s; "
                                       f"applied the one for trial {ff_trial} (stale)")
         if result.saturated_samples:
             self.get_logger().warning(f"trial {k}: {result.saturated_samples} input sample(s) saturated")
+
+    def _await_acks(self, k: int) -> None:
+        """Before trial ``k`` is published: never overwrite a Trial some matched reader has not acknowledged.
+
+        Trial is keep-last ``TRIAL_QOS.depth`` (ilc_topics.qos): a sample still unacknowledged when
+        that many newer ones follow is gone for its reader. That happens to a reader this writer
+        matched before the reader matched the writer back (its discovery of the writer comes later,
+        under load or through a discovery server: it drops what it gets meanwhile and then recovers
+        only the history), and to a reader that lags. So up to ``depth`` trials go out unacknowledged
+        without delay; then the plant waits (at most ``feedforward_timeout``) until every reader has
+        them all. A reader that does not acknowledge in that time (e.g. killed, not yet timed out by
+        DDS) is warned about and the plant stops waiting until every reader has caught up again.
+        """
+        if self.pub.wait_for_all_acked(Duration()):
+            self._unacked, self._ack_gate = 0, True
+        elif self._ack_gate and self._unacked >= TRIAL_QOS.depth:
+            deadline = time.monotonic() + self.timeout
+            while not self.pub.wait_for_all_acked(Duration(seconds=ACK_POLL)):
+                if not self._running:
+                    return
+                if time.monotonic() >= deadline:
+                    self._ack_gate = False
+                    self.get_logger().warning(
+                        f"trial {k}: a subscriber of {self.pub.topic_name} has not acknowledged the last "
+                        f"{self._unacked} trials within {self.timeout:g} s; publishing without waiting for it "
+                        "until every subscriber has caught up (it may lose trials)")
+                    break
+            else:
+                self._unacked = 0
+        self._unacked += 1
 
     def _done(self) -> None:
         if not self.exit_when_done:

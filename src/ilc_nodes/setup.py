@@ -27,6 +27,8 @@ setup(
             "pulse_server = ilc_nodes.pulse_server_node:main",
             "trial_logger = ilc_nodes.trial_logger_node:main",
             "replay = ilc_nodes.replay_node:main",
+            "learners = ilc_nodes.fleet:learners_main",
+            "plants = ilc_nodes.fleet:plants_main",
             "foxglove_bridge = ilc_nodes.foxglove_bridge:main",
             "ilc = ilc_nodes.cli.main:main",
         ],

@@ -102,7 +102,8 @@ def test_singular_angle_guard_and_nan_are_refused():
     with pytest.raises(LawError, match="non-finite"):
         law.update(u, y)
     assert law.trial == 0
-    with pytest.raises(LawError, match=r"unknown option\(s\) mfinal for law 'ililc' on plant 'cart-pendulum'; ililc takes: m_final"):
+    refused = r"unknown option\(s\) mfinal for law 'ililc' on plant 'cart-pendulum'; ililc takes: m_final"
+    with pytest.raises(LawError, match=refused):
         SETUP.make_law("ililc", REF, {"mfinal": 2})
     for bad in ("abc", 0, 1.5):
         with pytest.raises(LawError, match="m_final"):

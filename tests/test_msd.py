@@ -87,5 +87,6 @@ def test_cli_experiment_json():
 
 
 def test_unknown_option_is_refused_by_name():
-    with pytest.raises(LawError, match=r"unknown option\(s\) gama for law 'gradient' on plant 'msd'; gradient takes: gamma"):
+    refused = r"unknown option\(s\) gama for law 'gradient' on plant 'msd'; gradient takes: gamma"
+    with pytest.raises(LawError, match=refused):
         SETUP.make_law("gradient", REF, {"gama": 0.01})

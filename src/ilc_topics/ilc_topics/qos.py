@@ -5,6 +5,8 @@ Topics are relative, so one namespace per plant channel composes (/printhead, /m
 
 from __future__ import annotations
 
+import time
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 TRIAL_TOPIC = "trial"
@@ -24,3 +26,58 @@ FEEDFORWARD_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reli
 # late (or discovers the topic after the first trials) still gets the recent history.
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class AckWindow:
+    """Keeps a reliable keep-last publisher from overwriting a sample a matched reader has not acknowledged.
+
+    A keep-last writer drops its oldest sample when ``depth`` newer ones follow, acknowledged or not:
+    the reader that lacks it has lost it (a lagging logger; or a reader this writer matched before the
+    reader matched the writer back, which drops what it gets meanwhile and then recovers only the
+    history). Called before each publish, ``wait`` lets up to ``depth`` samples go out unacknowledged
+    without delay, then waits (at most ``timeout``) until every matched reader acknowledged them all.
+    A reader that does not acknowledge in time (e.g. killed, not yet timed out by DDS) is warned about
+    once, and the window stays open until every reader has caught up again.
+
+    Parameters
+    ----------
+    publisher : rclpy.publisher.Publisher
+        Reliable publisher whose QoS history depth is ``depth``.
+    depth : int
+        The publisher's keep-last depth [samples].
+    timeout : float
+        Longest wait for acknowledgements before publishing anyway [s].
+    logger : rclpy logger
+        Where the warning goes.
+    """
+
+    POLL = 0.05  # [s] how often a wait looks at ``running``
+
+    def __init__(self, publisher, depth: int, timeout: float, logger):
+        self.publisher, self.depth, self.timeout, self.logger = publisher, int(depth), float(timeout), logger
+        self.unacked = 0  # samples published since every reader last had them all
+        self.closed = True  # False after a reader failed to acknowledge in time
+        self.waits = 0  # how often a publish had to wait
+
+    def wait(self, what: str, running=lambda: True) -> None:
+        """Return when the next sample (``what``, for the warning) may be published without a loss."""
+        from rclpy.duration import Duration
+
+        if self.publisher.wait_for_all_acked(Duration()):
+            self.unacked, self.closed = 0, True
+        elif self.closed and self.unacked >= self.depth:
+            self.waits += 1
+            deadline = time.monotonic() + self.timeout
+            while not self.publisher.wait_for_all_acked(Duration(seconds=self.POLL)):
+                if not running():
+                    return
+                if time.monotonic() >= deadline:
+                    self.closed = False
+                    self.logger.warning(
+                        f"{what}: a subscriber of {self.publisher.topic_name} has not acknowledged the last "
+                        f"{self.unacked} message(s) within {self.timeout:g} s; publishing without waiting for "
+                        "it until every subscriber has caught up (it may lose messages)")
+                    break
+            else:
+                self.unacked = 0
+        self.unacked += 1

@@ -16,9 +16,11 @@ announcing different indices are a start-up error. An explicit index >= 0 starts
 
 After ``n_trials`` trials the node stays up by default (its transient-local Trial history still
 serves a restarted learner or a late logger, and ``ilc demo`` stops its graph itself); with
-``exit_when_done`` it exits with status 0 once every subscriber acknowledged the trials. A
-failing truth simulation (an exception or a non-finite output) ends the node with an ERROR
-line and exit status 1. Parameters: sim_plants.nodes.plant_params (docs/nodes.md).
+``exit_when_done`` it exits with status 0 once every subscriber acknowledged the trials.
+A Trial is never published over one some subscriber has not acknowledged yet (keep-last 10; at most
+``feedforward_timeout`` of waiting, ilc_topics.qos.AckWindow), so a slow or late-matched logger loses
+none. A failing truth simulation (an exception or a non-finite output) ends the node with an
+ERROR line and exit status 1. Parameters: sim_plants.nodes.plant_params (docs/nodes.md).
 
 Start-up pulse (inkjet_channel, pulse_method set): at start-up the node asks the design_pulse
 service for a pulse of that method for its channel (voltage_limit = its input limit), zero-pads
@@ -37,7 +39,7 @@ import time
 import numpy as np
 import rclpy
 from ilc_topics.parameters import ParameterError, declare, init_or_exit
-from ilc_topics.qos import FEEDFORWARD_SUB_QOS, FEEDFORWARD_TOPIC, TRIAL_QOS
+from ilc_topics.qos import FEEDFORWARD_SUB_QOS, FEEDFORWARD_TOPIC, TRIAL_QOS, AckWindow
 from ilc_topics.validation import feedforward_problem, from_field, to_array
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -49,7 +51,6 @@ from sim_plants.registry import get_setup
 
 NO_PUBLISHER_WAIT = 0.5  # [s] resynchronisation gives up this early when nobody publishes feedforward
 PUBLISHER_CHECK_PERIOD = 1.0  # [s] how often the publishers of feedforward are counted
-ACK_POLL = 0.05  # [s] how often a wait for acknowledgements looks at a stop request
 
 
 class SimulationError(RuntimeError):
@@ -100,10 +101,9 @@ class PlantNode(Node):
         self.rejected = 0
         self.startup_pulse: np.ndarray | None = None  # trial 0's input when pulse_method is set
         self._ff_publishers: list[str] = []
-        self._unacked = 0  # Trials published since every subscriber last had them all
-        self._ack_gate = True  # False after a subscriber failed to acknowledge in time
 
         self.pub = self.create_publisher(Trial, "trial", TRIAL_QOS)
+        self._acks = AckWindow(self.pub, TRIAL_QOS.depth, self.timeout, self.get_logger())
         self.create_subscription(Feedforward, FEEDFORWARD_TOPIC, self._on_feedforward, FEEDFORWARD_SUB_QOS)
         self._ff_topic = self.resolve_topic_name(FEEDFORWARD_TOPIC)
         self.create_timer(PUBLISHER_CHECK_PERIOD, self._check_publishers)
@@ -283,43 +283,13 @@ class PlantNode(Node):
         msg.reference = self._reference_field
         msg.input = to_array(result.input)
         msg.output = to_array(result.output)
-        self._await_acks(k)
+        self._acks.wait(f"trial {k}", lambda: self._running)  # never overwrite an unacknowledged Trial
         self.pub.publish(msg)
         if stale:
             self.get_logger().warning(f"trial {k}: no feedforward for it within {self.timeout:g} s; "
                                       f"applied the one for trial {ff_trial} (stale)")
         if result.saturated_samples:
             self.get_logger().warning(f"trial {k}: {result.saturated_samples} input sample(s) saturated")
-
-    def _await_acks(self, k: int) -> None:
-        """Before trial ``k`` is published: never overwrite a Trial some matched reader has not acknowledged.
-
-        Trial is keep-last ``TRIAL_QOS.depth`` (ilc_topics.qos): a sample still unacknowledged when
-        that many newer ones follow is gone for its reader. That happens to a reader this writer
-        matched before the reader matched the writer back (its discovery of the writer comes later,
-        under load or through a discovery server: it drops what it gets meanwhile and then recovers
-        only the history), and to a reader that lags. So up to ``depth`` trials go out unacknowledged
-        without delay; then the plant waits (at most ``feedforward_timeout``) until every reader has
-        them all. A reader that does not acknowledge in that time (e.g. killed, not yet timed out by
-        DDS) is warned about and the plant stops waiting until every reader has caught up again.
-        """
-        if self.pub.wait_for_all_acked(Duration()):
-            self._unacked, self._ack_gate = 0, True
-        elif self._ack_gate and self._unacked >= TRIAL_QOS.depth:
-            deadline = time.monotonic() + self.timeout
-            while not self.pub.wait_for_all_acked(Duration(seconds=ACK_POLL)):
-                if not self._running:
-                    return
-                if time.monotonic() >= deadline:
-                    self._ack_gate = False
-                    self.get_logger().warning(
-                        f"trial {k}: a subscriber of {self.pub.topic_name} has not acknowledged the last "
-                        f"{self._unacked} trials within {self.timeout:g} s; publishing without waiting for it "
-                        "until every subscriber has caught up (it may lose trials)")
-                    break
-            else:
-                self._unacked = 0
-        self._unacked += 1
 
     def _done(self) -> None:
         if not self.exit_when_done:

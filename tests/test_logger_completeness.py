@@ -1,0 +1,185 @@
+"""The trial logger records every trial of a real graph at N = 5000 (issue 13, "data lost: target 0").
+
+Plant (lag, reference tiled to 5000 samples: 120 kB of samples a Trial), learner (P-type) and trial
+logger as separate processes on one host, 50 trials as fast as the learner answers (about 10 ms a
+trial). Contract: every Trial the plant publishes while the logger is subscribed (the plant waits for
+two subscribers, learner and logger) is in the bag, with its LearningStatus and every Feedforward
+(0 .. 50), whether the plant stays up or exits on its own (exit_when_done: it must not lose the tail).
+
+A stalled logger (SIGSTOP for 1.5 s, a process starved of CPU) reproduces the loss for certain: the
+plant's keep-last-10 writer ran on and the logger got back only the last 10 trials (before the fix:
+trials 0, 40 .. 49, the "9 of 50" of the report). Now the plant's Trial writer never overwrites a
+sample a reader has not acknowledged (ilc_topics.qos.AckWindow), waiting at most feedforward_timeout.
+
+The discovery-server variant (plant, learner, logger in three network namespaces, UDP only, a Fast DDS
+discovery server; tests/ros_support/netns.py, root) makes the start-up race likely: each process learns
+of the others' endpoints through the server, so the plant's writer can match the logger's reader (and
+start) before that reader has matched the writer; the reader drops what it gets meanwhile and then
+recovers only the writer's keep-last-10 history. Before the fix the bag held trials 40 .. 49 only in 2 of
+2 runs of bench_multihost's set-up under load (load average 9), none of 3 on a quieter machine.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import signal
+import time
+
+import numpy as np
+import pytest
+from conftest import wait_for
+from ros_support.netns import Lan, remove_stale, udp_only_env
+
+from ilc_nodes.bag import deserializer, read_bag
+from ilc_nodes.graph import node_command, ros_args
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
+
+NS = "/lag"
+TRIALS = 50
+TILES = 25  # the lag reference (200 samples) repeated: N = 5000
+TOPICS = [f"{NS}/trial", f"{NS}/feedforward", f"{NS}/learning_status"]
+ILC = pathlib.Path(__file__).resolve().parents[1] / "ilc"
+
+
+@pytest.fixture
+def reference_file(tmp_path):
+    from sim_plants.registry import get_setup
+
+    path = tmp_path / "reference.npy"
+    np.save(path, np.tile(get_setup("lag").reference(), TILES))
+    return path
+
+
+def start(procs, tmp_path, label, argv, env, prefix=()):
+    with open(tmp_path / f"{label}.log", "w") as out:
+        p = procs.start([*prefix, *argv], env=env, stdout=out)
+    p.label = label
+    return p
+
+
+def log_text(tmp_path, label) -> str:
+    path = tmp_path / f"{label}.log"
+    return path.read_text() if path.exists() else ""
+
+
+def logs(tmp_path) -> str:
+    return "\n".join(f"--- {name}\n{log_text(tmp_path, name)[-2000:]}" for name in ("plant", "learner", "logger"))
+
+
+def run_graph(procs, env, tmp_path, reference_file, exit_when_done: bool, logger_env=None,
+              prefix=lambda host: [], plant_params=None, during=None) -> pathlib.Path:
+    """Logger, learner, plant (each started with ``prefix(host)``, the plant with ``plant_params`` on top);
+    ``during(logger)`` once the plant runs; once the learner has answered the last trial, stop logger,
+    learner, plant."""
+    ref = str(reference_file)
+    bag = tmp_path / "bag"
+    logger = start(procs, tmp_path, "logger", node_command("trial_logger") + ros_args(
+        "", {"output": str(bag), "topics": TOPICS, "flush_period": 0.2}), {**env, **(logger_env or {})},
+        prefix("logger"))
+    learner = start(procs, tmp_path, "learner", node_command("learner") + ros_args(
+        NS, {"model": "lag", "law": "ptype", "reference_file": ref}), env, prefix("learner"))
+    plant = start(procs, tmp_path, "plant", node_command("plant") + ros_args(
+        NS, {"plant": "lag", "reference_file": ref, "n_trials": TRIALS, "wait_for_subscribers": 2,
+             "exit_when_done": exit_when_done, "feedforward_timeout": 30.0, **(plant_params or {})}), env,
+        prefix("plant"))
+    if during is not None:
+        wait_for(lambda: "first trial" in log_text(tmp_path, "plant"), timeout=60, what="the plant's first trial")
+        during(logger)
+    if exit_when_done:
+        assert plant.wait(120) == 0, logs(tmp_path)
+    else:
+        wait_for(lambda: f"{TRIALS} trials done; staying up" in log_text(tmp_path, "plant"), timeout=120,
+                 what="the plant's last trial")
+    wait_for(lambda: f"trial {TRIALS - 1}: NRMSE" in log_text(tmp_path, "learner"), timeout=30,
+             what="the learner's answer to the last trial")
+    assert procs.stop(logger) == 0, logs(tmp_path)
+    for p in (learner, plant):
+        assert procs.stop(p) == 0, logs(tmp_path)
+    return bag
+
+
+def logged_indices(bag) -> dict[str, list[int]]:
+    """Trial index of every message in the bag, per message type, in log order."""
+    decode = deserializer()
+    out: dict[str, list[int]] = {"Trial": [], "Feedforward": [], "LearningStatus": []}
+    result = read_bag(bag)
+    assert result.complete
+    for m in result.messages:
+        out[m.msgtype.rsplit("/", 1)[1]].append(int(decode(m.msgtype, m.data).trial))
+    return out
+
+
+def check_complete(bag, tmp_path) -> None:
+    got = logged_indices(bag)
+    assert sorted(got["Trial"]) == list(range(TRIALS)), (got["Trial"], logs(tmp_path))
+    assert sorted(got["LearningStatus"]) == list(range(TRIALS)), got["LearningStatus"]
+    # Feedforward 0 is the learner's initial input, k + 1 its answer to trial k.
+    assert sorted(got["Feedforward"]) == list(range(TRIALS + 1)), (got["Feedforward"], logs(tmp_path))
+    assert " lost 0, not written 0" in log_text(tmp_path, "logger"), log_text(tmp_path, "logger")
+
+
+@pytest.mark.parametrize("exit_when_done", [False, True], ids=["plant-stays-up", "exit-when-done"])
+def test_one_host_bag_holds_every_trial_status_and_feedforward(procs, ros_env, tmp_path, reference_file,
+                                                                exit_when_done):
+    bag = run_graph(procs, ros_env, tmp_path, reference_file, exit_when_done)
+    check_complete(bag, tmp_path)
+
+
+def pause(p, seconds: float) -> None:
+    """SIGSTOP the process group of ``p`` for ``seconds`` (a logger starved of CPU)."""
+    os.killpg(p.pid, signal.SIGSTOP)
+    time.sleep(seconds)
+    os.killpg(p.pid, signal.SIGCONT)
+
+
+def stalled_run(procs, ros_env, tmp_path, reference_file) -> dict[str, list[int]]:
+    # 20 ms a trial: 1.5 s of stall is 75 trial periods, far more than the writers' keep-last depths.
+    bag = run_graph(procs, ros_env, tmp_path, reference_file, exit_when_done=True,
+                    plant_params={"trial_period": 0.02}, during=lambda logger: pause(logger, 1.5))
+    return logged_indices(bag)
+
+
+def test_a_stalled_logger_loses_no_trial(procs, ros_env, tmp_path, reference_file):
+    # Before the fix the plant ran on and the logger got back trial 0 and the last 10 (40 .. 49) only.
+    got = stalled_run(procs, ros_env, tmp_path, reference_file)
+    assert sorted(got["Trial"]) == list(range(TRIALS)), (got["Trial"], logs(tmp_path))
+    assert sorted(got["LearningStatus"]) == list(range(TRIALS)), got["LearningStatus"]
+
+
+@pytest.mark.xfail(strict=True, reason="the learner's Feedforward writer (keep-last 1) overwrites what a stalled "
+                   "logger has not acknowledged; it needs ilc_topics.qos.AckWindow like the plant's Trial writer")
+def test_a_stalled_logger_loses_no_feedforward(procs, ros_env, tmp_path, reference_file):
+    got = stalled_run(procs, ros_env, tmp_path, reference_file)
+    assert sorted(got["Feedforward"]) == list(range(TRIALS + 1)), got["Feedforward"]
+
+
+def test_a_logger_stalled_past_the_timeout_delays_the_plant_once(procs, ros_env, tmp_path, reference_file):
+    # feedforward_timeout 1 s, a 3 s stall: the plant waits 1 s for the logger, warns, and runs on without
+    # waiting for it (a killed subscriber must not slow every trial until DDS drops it).
+    run_graph(procs, ros_env, tmp_path, reference_file, exit_when_done=False,
+              plant_params={"trial_period": 0.02, "feedforward_timeout": 1.0}, during=lambda logger: pause(logger, 3.0))
+    plant = log_text(tmp_path, "plant")
+    assert plant.count("has not acknowledged the last") == 1, plant
+    assert f"{TRIALS} trials done" in plant
+
+
+def test_logger_matched_late_through_a_discovery_server_still_gets_every_trial(procs, ros_env, tmp_path,
+                                                                               reference_file):
+    remove_stale()
+    with Lan(["plant", "learner", "logger"]) as lan:
+        address = lan.address("logger")
+        env = udp_only_env(dict(ros_env, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
+                                ROS_DISCOVERY_SERVER=f"{address}:11811"), tmp_path)
+        server = start(procs, tmp_path, "server", [str(ILC), "discovery-server", "--ip", address], env,
+                       lan.prefix_command("logger"))
+        try:
+            bag = run_graph(procs, env, tmp_path, reference_file, exit_when_done=True,
+                            logger_env={"ROS_SUPER_CLIENT": "TRUE"},  # it learns topic types from the graph
+                            prefix=lan.prefix_command)
+        finally:
+            procs.stop(server, signal.SIGINT)
+    got = logged_indices(bag)
+    assert sorted(got["Trial"]) == list(range(TRIALS)), (got["Trial"], logs(tmp_path))
+    assert sorted(got["LearningStatus"]) == list(range(TRIALS)), got["LearningStatus"]

@@ -30,6 +30,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 
 import numpy as np
 
@@ -69,19 +70,29 @@ def run_graph(plant, trials, ref, env, work, prefix=lambda host: [], logger_env=
                                            "exit_when_done": True, "feedforward_timeout": 30.0, **ref_params})
     try:
         plant_p.wait(120 + 5 * trials)
+        wait_for_line(work / "learner.log", f"trial {trials - 1}: NRMSE", 30.0)  # its answer to the last trial
     finally:
-        for p in (plant_p, learner, logger):
+        for p in (plant_p, logger, learner):  # the logger drains what the learner published
             stop(p)
 
 
+def wait_for_line(path, text: str, timeout: float) -> None:
+    """Wait (at most ``timeout`` s) until the log file ``path`` contains ``text``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and text not in pathlib.Path(path).read_text():
+        time.sleep(0.05)
+
+
 def latencies(bag_dir) -> dict:
-    """learner_ms / to_logger_ms percentiles and trial count from the bag."""
+    """learner_ms / to_logger_ms percentiles and the distinct trials, statuses and feedforwards in the bag."""
     from ilc_nodes.bag import deserializer, read_bag
 
     decode = deserializer()
-    trial_stamp, ff_stamp, ff_logged = {}, {}, {}
+    trial_stamp, ff_stamp, ff_logged, statuses = {}, {}, {}, set()
     for m in read_bag(bag_dir).messages:
-        if m.msgtype.endswith("/Trial") or m.msgtype.endswith("/Feedforward"):
+        if m.msgtype.endswith("/LearningStatus"):
+            statuses.add(int(decode(m.msgtype, m.data).trial))
+        elif m.msgtype.endswith("/Trial") or m.msgtype.endswith("/Feedforward"):
             msg = decode(m.msgtype, m.data)
             t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
             if m.msgtype.endswith("/Trial"):
@@ -92,7 +103,8 @@ def latencies(bag_dir) -> dict:
     ks = [k for k in sorted(trial_stamp) if k + 1 in ff_stamp]
     learner = np.array([ff_stamp[k + 1] - trial_stamp[k] for k in ks]) * 1e3
     logger = np.array([ff_logged[k + 1] - trial_stamp[k] for k in ks]) * 1e3
-    return {"trials_logged": len(trial_stamp), "pairs": len(ks),
+    return {"trials_logged": len(trial_stamp), "statuses_logged": len(statuses), "feedforwards_logged": len(ff_stamp),
+            "pairs": len(ks),
             "learner_ms_p50": float(np.percentile(learner, 50)), "learner_ms_p95": float(np.percentile(learner, 95)),
             "to_logger_ms_p50": float(np.percentile(logger, 50)), "to_logger_ms_p95": float(np.percentile(logger, 95))}
 

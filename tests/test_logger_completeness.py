@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import pathlib
 import signal
+import sys
 import time
 
 import numpy as np
@@ -69,19 +70,20 @@ def logs(tmp_path) -> str:
 
 
 def run_graph(procs, env, tmp_path, reference_file, exit_when_done: bool, logger_env=None,
-              prefix=lambda host: [], plant_params=None, during=None) -> pathlib.Path:
+              prefix=lambda host: [], plant_params=None, during=None, trials=TRIALS,
+              logger_argv=None, logger_params=None) -> pathlib.Path:
     """Logger, learner, plant (each started with ``prefix(host)``, the plant with ``plant_params`` on top);
     ``during(logger)`` once the plant runs; once the learner has answered the last trial, stop logger,
     learner, plant."""
     ref = str(reference_file)
     bag = tmp_path / "bag"
-    logger = start(procs, tmp_path, "logger", node_command("trial_logger") + ros_args(
-        "", {"output": str(bag), "topics": TOPICS, "flush_period": 0.2}), {**env, **(logger_env or {})},
-        prefix("logger"))
+    logger = start(procs, tmp_path, "logger", (logger_argv or node_command("trial_logger")) + ros_args(
+        "", {"output": str(bag), "topics": TOPICS, "flush_period": 0.2, **(logger_params or {})}),
+        {**env, **(logger_env or {})}, prefix("logger"))
     learner = start(procs, tmp_path, "learner", node_command("learner") + ros_args(
         NS, {"model": "lag", "law": "ptype", "reference_file": ref}), env, prefix("learner"))
     plant = start(procs, tmp_path, "plant", node_command("plant") + ros_args(
-        NS, {"plant": "lag", "reference_file": ref, "n_trials": TRIALS, "wait_for_subscribers": 2,
+        NS, {"plant": "lag", "reference_file": ref, "n_trials": trials, "wait_for_subscribers": 2,
              "exit_when_done": exit_when_done, "feedforward_timeout": 30.0, **(plant_params or {})}), env,
         prefix("plant"))
     if during is not None:
@@ -90,14 +92,28 @@ def run_graph(procs, env, tmp_path, reference_file, exit_when_done: bool, logger
     if exit_when_done:
         assert plant.wait(120) == 0, logs(tmp_path)
     else:
-        wait_for(lambda: f"{TRIALS} trials done; staying up" in log_text(tmp_path, "plant"), timeout=120,
+        wait_for(lambda: f"{trials} trials done; staying up" in log_text(tmp_path, "plant"), timeout=120,
                  what="the plant's last trial")
-    wait_for(lambda: f"trial {TRIALS - 1}: NRMSE" in log_text(tmp_path, "learner"), timeout=30,
+    wait_for(lambda: f"trial {trials - 1}: NRMSE" in log_text(tmp_path, "learner"), timeout=30,
              what="the learner's answer to the last trial")
-    assert procs.stop(logger) == 0, logs(tmp_path)
+    assert procs.stop(logger, timeout=60) == 0, logs(tmp_path)
     for p in (learner, plant):
         assert procs.stop(p) == 0, logs(tmp_path)
     return bag
+
+
+# The trial logger on a slow disk: every write of a Trial-sized message takes 20 ms (about 0.25 MB/s).
+SLOW_DISK_LOGGER = [sys.executable, "-c", """
+import sys, time
+from ilc_nodes import bag, trial_logger_node
+write = bag.BagWriter.write
+def slow_write(self, channel_id, data, *args):
+    if len(data) > 3000:
+        time.sleep(0.02)
+    write(self, channel_id, data, *args)
+bag.BagWriter.write = slow_write
+sys.exit(trial_logger_node.main(sys.argv))
+"""]
 
 
 def logged_indices(bag) -> dict[str, list[int]]:
@@ -163,6 +179,23 @@ def test_a_logger_stalled_past_the_timeout_delays_the_plant_once(procs, ros_env,
     plant = log_text(tmp_path, "plant")
     assert plant.count("has not acknowledged the last") == 1, plant
     assert f"{TRIALS} trials done" in plant
+
+
+def test_a_logger_on_a_slow_disk_loses_no_trial(procs, ros_env, tmp_path):
+    # 300 trials of N = 200 (4.8 kB) as fast as the learner answers (a few ms each) against 20 ms a write:
+    # the logger's queue (8 messages here) fills, its callback waits for the writer, and the trials the
+    # middleware holds meanwhile must not be dropped (a keep-last reader would drop all but the last 100).
+    from sim_plants.registry import get_setup
+
+    ref = tmp_path / "reference.npy"
+    np.save(ref, get_setup("lag").reference())
+    trials = 300
+    bag = run_graph(procs, ros_env, tmp_path, ref, exit_when_done=True, trials=trials,
+                    logger_argv=SLOW_DISK_LOGGER, logger_params={"queue_size": 8})
+    got = logged_indices(bag)
+    assert sorted(got["Trial"]) == list(range(trials)), (len(got["Trial"]), logs(tmp_path))
+    assert sorted(got["LearningStatus"]) == list(range(trials)), len(got["LearningStatus"])
+    assert "back-pressure" in log_text(tmp_path, "logger")  # the queue did fill: the case is exercised
 
 
 def test_logger_matched_late_through_a_discovery_server_still_gets_every_trial(procs, ros_env, tmp_path,

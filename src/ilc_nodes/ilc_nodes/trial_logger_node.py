@@ -4,10 +4,12 @@ Subscriptions are raw (the CDR bytes are written without deserialising). Topics 
 the ``topics`` parameter or, by default, every topic of the suite's three message types that
 appears in the graph (re-checked every ``discovery_period`` s). The subscription callback only
 queues the bytes; a writer thread writes them (ilc_nodes.bag). The queue is bounded
-(``queue_size`` messages, ``queue_bytes`` bytes): when it is full the callback waits, which back-pressures DDS
-(reliable QoS), and the logger says so; lost samples reported by the middleware are counted
-and logged. A chunk is closed at least every ``flush_period`` s. SIGINT/SIGTERM drain the queue
-and finalise the bag (summary, footer, metadata.yaml).
+(``queue_size`` messages, ``queue_bytes`` bytes): when it is full the callback waits and the
+logger says so; the samples arriving meanwhile stay in the middleware (keep-all subscriptions,
+see subscription_qos), none is dropped. Lost samples reported by the middleware are counted
+and logged. A chunk is closed at least every ``flush_period`` s. SIGINT/SIGTERM first take every
+sample the middleware received before the request (a second request cuts this short), then drain
+the queue and finalise the bag (summary, footer, metadata.yaml).
 
 A write error (e.g. the disk is full) is logged at ERROR with the bag's path and the count of
 lost messages; the bag is cut back to its last consistent chunk (ilc_nodes.bag), the callback
@@ -49,9 +51,15 @@ SPECS = [
 
 
 def subscription_qos(msgtype: str) -> QoSProfile:
-    # Transient-local (the suite's publishers offer it): a late logger still gets their history;
-    # deep reader queues absorb bursts while the writer thread is busy.
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+    """Reliable, transient-local (the suite's publishers offer it: a late logger still gets their
+    history), keep-all: a keep-last reader acknowledges a sample on arrival and then replaces it,
+    unread, by a newer one while the callback waits for the writer thread (measured on a slow disk:
+    159 of 300 trials kept with depth 100, no loss reported; tests/test_logger_completeness.py). A
+    keep-all reader keeps every sample until it is taken and, at its resource limit (Fast DDS's
+    default, 5000 samples), stops acknowledging, which holds the publisher back (measured: 6000
+    samples sent to a callback stuck for 8 s all arrived, the writer waited; the plant's writer waits
+    like that, ilc_topics.qos.AckWindow). Memory: up to that many samples per topic beyond the queue."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -72,6 +80,7 @@ class TrialLoggerNode(Node):
         self.lost = 0  # reported by the middleware
         self.unwritten = 0  # received but not in the bag (write error)
         self.received = 0
+        self.last_received_ns = 0
         self.waits = 0
         self.max_fill = 0
         self._last_warn = 0.0
@@ -113,17 +122,18 @@ class TrialLoggerNode(Node):
         except ImportError:
             pass
         try:
-            self.subs[topic] = self.create_subscription(cls, topic, lambda data, c=cid: self._on_message(c, data),
-                                                        qos, raw=True, **kw)
+            self.subs[topic] = self.create_subscription(cls, topic, lambda data, info, c=cid: self._on_message(
+                c, data, info), qos, raw=True, **kw)
         except Exception:  # message-lost events unsupported by this middleware: subscribe without them
             kw.pop("event_callbacks", None)
-            self.subs[topic] = self.create_subscription(cls, topic, lambda data, c=cid: self._on_message(c, data),
-                                                        qos, raw=True)
+            self.subs[topic] = self.create_subscription(cls, topic, lambda data, info, c=cid: self._on_message(
+                c, data, info), qos, raw=True)
         self.get_logger().info(f"recording {topic} [{msgtype}]")
 
     # --- callbacks: wiring only ---------------------------------------------------------------
-    def _on_message(self, cid: int, data: bytes) -> None:
+    def _on_message(self, cid: int, data: bytes, info: dict) -> None:
         self.received += 1
+        self.last_received_ns = info["received_timestamp"]  # when the middleware got it (this clock)
         if self.failed.is_set() or not self._reserve(len(data)):
             self.unwritten += 1
             return
@@ -235,11 +245,12 @@ class TrialLoggerNode(Node):
 
 def main(args=None):
     # Own SIGINT/SIGTERM handling: on a stop request the logger first takes every sample the
-    # middleware has already received (acknowledged to the publisher), then finalises the bag.
+    # middleware has already received (acknowledged to the publisher), then finalises the bag;
+    # a second request ends the drain at once.
     init_or_exit("trial_logger", args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
+    stop, again = threading.Event(), threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, lambda *_: (again if stop.is_set() else stop).set())
     node = None
     code = 0
     try:
@@ -249,7 +260,7 @@ def main(args=None):
         while not stop.is_set() and not node.failed.is_set():
             executor.spin_once(timeout_sec=0.1)
         if not node.failed.is_set():
-            drain(executor, node)
+            drain(executor, node, time.time_ns(), again)
         code = 1 if node.failed.is_set() else 0
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -265,15 +276,18 @@ def main(args=None):
     sys.exit(code)
 
 
-def drain(executor, node, quiet: float = 0.15, limit: float = 1.5) -> None:
-    """Keep taking messages until none arrived for ``quiet`` s (at most ``limit`` s: a live
-    publisher does not hold the logger up)."""
-    end = time.monotonic() + limit
-    last, quiet_until = node.received, time.monotonic() + quiet
-    while time.monotonic() < min(quiet_until, end):
-        executor.spin_once(timeout_sec=0.05)
-        if node.received != last:
-            last, quiet_until = node.received, time.monotonic() + quiet
+def drain(executor, node, stop_ns: int, again: threading.Event, quiet: float = 0.15) -> None:
+    """Take every sample the middleware received before ``stop_ns`` (its reception time on this
+    machine's clock [ns]; acknowledged to the publisher, so nobody resends it): the drain ends once
+    no such sample was taken for ``quiet`` s [s], however long the backlog (a slow disk), or at once
+    when ``again`` is set. Samples received later are recorded while it lasts, never waited for (a
+    live publisher does not hold the logger up)."""
+    last = time.monotonic()
+    while not again.is_set() and time.monotonic() - last < quiet:
+        before = node.received
+        executor.spin_once(timeout_sec=quiet / 3)
+        if node.received != before and node.last_received_ns < stop_ns:
+            last = time.monotonic()
 
 
 if __name__ == "__main__":

@@ -11,6 +11,11 @@ plant's keep-last-10 writer ran on and the logger got back only the last 10 tria
 trials 0, 40 .. 49, the "9 of 50" of the report). Now the plant's Trial writer never overwrites a
 sample a reader has not acknowledged (ilc_topics.qos.AckWindow), waiting at most feedforward_timeout.
 
+A logger on a slow disk (20 ms a write, injected into its BagWriter) falls behind while the middleware
+goes on receiving: a keep-last-100 subscription acknowledged and then replaced unread samples, and the
+stop cut the drain at 1.5 s (before: 128 of 300 trials, no loss reported). Now its subscriptions are
+keep-all and a stop takes every sample received before it.
+
 The discovery-server variant (plant, learner, logger in three network namespaces, UDP only, a Fast DDS
 discovery server; tests/ros_support/netns.py, root) makes the start-up race likely: each process learns
 of the others' endpoints through the server, so the plant's writer can match the logger's reader (and

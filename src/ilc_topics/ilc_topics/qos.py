@@ -1,4 +1,5 @@
-"""Topic names and QoS profiles of the trial-to-trial contract (one place; docs/your_machine.md).
+"""Topic names and QoS profiles of the trial-to-trial contract (one place; docs/your_machine.md), and
+AckWindow, which keeps a keep-last publisher from dropping what a subscriber has not acknowledged.
 
 Topics are relative, so one namespace per plant channel composes (/printhead, /murd/x, ...).
 """

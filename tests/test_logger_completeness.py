@@ -169,8 +169,6 @@ def test_a_stalled_logger_loses_no_trial(procs, ros_env, tmp_path, reference_fil
     assert sorted(got["LearningStatus"]) == list(range(TRIALS)), got["LearningStatus"]
 
 
-@pytest.mark.xfail(strict=True, reason="the learner's Feedforward writer (keep-last 1) overwrites what a stalled "
-                   "logger has not acknowledged; it needs ilc_topics.qos.AckWindow like the plant's Trial writer")
 def test_a_stalled_logger_loses_no_feedforward(procs, ros_env, tmp_path, reference_file):
     got = stalled_run(procs, ros_env, tmp_path, reference_file)
     assert sorted(got["Feedforward"]) == list(range(TRIALS + 1)), got["Feedforward"]

@@ -17,12 +17,15 @@ STATUS_TOPIC = "learning_status"
 # Trial: reliable, keep-last 10; transient-local so that a restarted learner gets the trials it missed.
 TRIAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# Feedforward: reliable, transient-local, depth 1 (a restarted plant gets the latest).
-FEEDFORWARD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# What a plant subscribes with: deeper, so that a burst of feedforward is not collapsed.
-FEEDFORWARD_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Feedforward: reliable, transient-local, keep-last TRIAL depth + 2. The plant's AckWindow on its Trial
+# writer keeps the learner (one feedforward per trial) from running further ahead of a lagging logger than
+# that, so no feedforward is overwritten before the logger has it; a restarted plant gets the recent ones
+# and resynchronises with the highest index (sim_plants.nodes.plant_node).
+FEEDFORWARD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=TRIAL_QOS.depth + 2,
+                             reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# What a plant subscribes with: as deep, so that a burst of feedforward (a restart) is not collapsed.
+FEEDFORWARD_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=FEEDFORWARD_QOS.depth,
+                                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # LearningStatus: reliable, transient-local, keep-last 100, so that a monitor or logger that joins
 # late (or discovers the topic after the first trials) still gets the recent history.
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,

@@ -49,6 +49,7 @@ from sim_plants.nodes.inputs import TrialInputs
 from sim_plants.nodes.plant_params import check_pulse, input_limits, plant_specs
 from sim_plants.registry import get_setup
 
+RESYNC_SETTLE = 0.1  # [s] no new Feedforward for this long: the history burst is complete
 NO_PUBLISHER_WAIT = 0.5  # [s] resynchronisation gives up this early when nobody publishes feedforward
 PUBLISHER_CHECK_PERIOD = 1.0  # [s] how often the publishers of feedforward are counted
 
@@ -232,16 +233,21 @@ class PlantNode(Node):
         return k
 
     def _resync(self) -> tuple[int, str]:
+        """The learner's next trial: the highest index of the recent Feedforward history (transient-local,
+        delivered as a burst to a restarted plant), once no more arrive for RESYNC_SETTLE."""
         t0 = time.monotonic()
         deadline, give_up = t0 + self.timeout, t0 + NO_PUBLISHER_WAIT
         with self._cond:
+            seen, quiet_since = 0, time.monotonic()
             while self._running:
                 publishers = self.count_publishers(self._ff_topic)
                 now = time.monotonic()
-                if (publishers and len(self._announced) >= publishers) or now >= deadline \
-                        or (not publishers and now >= give_up):
+                if len(self._announced) != seen:
+                    seen, quiet_since = len(self._announced), now
+                settled = seen and now - quiet_since >= RESYNC_SETTLE
+                if settled or now >= deadline or (not publishers and now >= give_up):
                     break
-                self._cond.wait(timeout=0.05)
+                self._cond.wait(timeout=0.02)
             announced = sorted(set(self._announced))
         waited = f"after {time.monotonic() - t0:.2f} s"
         if not announced:
@@ -250,7 +256,7 @@ class PlantNode(Node):
             raise ParameterError(
                 f"cannot resynchronise: the publishers of {self._ff_topic} ({', '.join(self._publisher_names())}) "
                 f"announce trials {', '.join(map(str, announced))}; stop the foreign publisher or set start_trial")
-        return self._announced[-1], f"resynchronised with the latest Feedforward {waited}"
+        return announced[-1], f"resynchronised with the latest Feedforward {waited}"
 
     def _publisher_names(self) -> list[str]:
         return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"

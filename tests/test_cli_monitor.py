@@ -52,7 +52,7 @@ def test_monitor_shows_learning_then_hold_and_reset(graph, ros_env, tmp_path):
     assert reset.returncode == 0 and "reset" in reset.stdout
 
     png = tmp_path / "nrmse.png"
-    table = ilc(ros_env, "monitor", NS, "--count", "3", "--png", str(png), "--timeout", "30")
+    table = ilc(ros_env, "monitor", NS, "--count", "3", "--plot", str(png), "--timeout", "30")
     assert table.returncode == 0 and table.stdout.splitlines()[0].split()[:2] == ["trial", "NRMSE"]
     assert png.stat().st_size > 5000
 

@@ -1,6 +1,6 @@
 """Shared pictures: NRMSE per trial on a log scale, with markers for stale, held and diverging trials.
 
-One drawing for `ilc experiment --plot`, `ilc monitor --png` and `ilc log plot`, so the three agree.
+One drawing for `ilc experiment --plot`, `ilc monitor --plot` and `ilc log plot`, so the three agree.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ commands:
   demo                                    start plant, learner, pulse server and logger
   run NODE [--ros-args ...]               start one node (the local `ros2 run`)
   discovery-server --ip ADDRESS          Fast DDS discovery server (several hosts without multicast)
-  monitor [NS] [--png FILE]               live trials of a learner (its learning_status)
+  monitor [NS] [--plot FILE.png]          live trials of a learner (its learning_status)
   learner reset|hold|resume [NS]          call a running learner's services
   log info|replay|export|plot|reindex PATH  inspect, republish, export, plot, repair MCAP trial logs
   study SPEC.yaml [-o results.csv]        Monte Carlo study on Dask workers (docs/study.md)

@@ -2,7 +2,7 @@
 
 One table row per processed trial (trial, NRMSE, RMS and max error in the plant's output unit,
 update time, state, message), one JSON object per line with --json, or a PNG of NRMSE per trial
-rewritten after every trial with --png. The learner's QoS keeps the last 100 statuses, so a
+rewritten after every trial with --plot FILE.png. The learner's QoS keeps the last 100 statuses, so a
 monitor started late shows the recent history first.
 """
 
@@ -27,7 +27,7 @@ def register(sub):
     p.add_argument("--timeout", type=float, default=0.0,
                    help="[s] give up when no trial arrives for this long (0 = wait for ever)")
     p.add_argument("--json", action="store_true", help="one JSON object per trial instead of the table")
-    p.add_argument("--png", metavar="FILE", help="rewrite a PNG of NRMSE per trial after every trial")
+    p.add_argument("--plot", metavar="FILE.png", help="rewrite a PNG of NRMSE per trial after every trial")
     p.set_defaults(func=run)
 
 
@@ -103,8 +103,8 @@ def run(args):
                 rows.append(r)
                 print(json.dumps(r, allow_nan=True) if args.json else table_line(r), flush=True)
                 seen += 1
-            if args.png:
-                write_png(args.png, rows)
+            if args.plot:
+                write_png(args.plot, rows)
     except KeyboardInterrupt:
         pass
     finally:

@@ -47,7 +47,7 @@ def console_scripts(pkg: str) -> set[str]:
 
 def test_every_documented_executable_is_installed():
     docs = (ROOT / "README.md").read_text() + (ROOT / "docker" / "README.md").read_text()
-    named = set(re.findall(r"ros2 run (\w+) (\w+)", docs))
+    named = set(re.findall(r"ros2 run ([a-z_]+) ([a-z_]+)", docs))  # not placeholders (PACKAGE EXECUTABLE)
     assert named, "the docs name no `ros2 run` executables"
     for pkg, exe in named:
         assert exe in console_scripts(pkg), f"ros2 run {pkg} {exe} is documented but not in setup.py"

@@ -53,8 +53,14 @@ def clone(tmp_path: pathlib.Path) -> pathlib.Path:
 def venv_on_project_packages(path: pathlib.Path) -> pathlib.Path:
     subprocess.run([sys.executable, "-m", "venv", str(path)], check=True, timeout=120)
     site = path / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
-    # addsitedir: the base's own .pth files (the ROS wheels' library paths) apply too
-    (site / "_project_packages.pth").write_text(f"import site; site.addsitedir({sysconfig.get_paths()['purelib']!r})\n")
+    # The image installs Jazzy: the packages of the project's Jazzy venv, whichever distribution this
+    # pass tests (CI's Jazzy pass bootstraps it first). addsitedir: its own .pth files (the ROS wheels'
+    # library paths) apply too.
+    version = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    jazzy = ROOT / ".venv" / "jazzy" / "lib" / version / "site-packages"
+    base = jazzy if jazzy.is_dir() else pathlib.Path(sysconfig.get_paths()["purelib"])
+    assert "jazzy" in str(base), f"no Jazzy venv to install the image's pins from: run make bootstrap ({base})"
+    (site / "_project_packages.pth").write_text(f"import site; site.addsitedir({str(base)!r})\n")
     # console scripts are not shared by a .pth: colcon's, as pip would have written it
     colcon = path / "bin" / "colcon"
     colcon.write_text(f"#!{path}/bin/python\nimport sys\nfrom colcon_core.command import main\nsys.exit(main())\n")

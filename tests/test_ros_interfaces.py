@@ -33,5 +33,5 @@ def test_design_pulse_service_round_trip(procs):
 
 
 def test_processes_use_a_private_domain_on_localhost(ros_env):
-    assert 1 <= int(ros_env["ROS_DOMAIN_ID"]) <= 100
+    assert 1 <= int(ros_env["ROS_DOMAIN_ID"]) <= 232  # the Fast DDS range on Linux
     assert ros_env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"

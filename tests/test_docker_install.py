@@ -17,7 +17,6 @@ import shlex
 import shutil
 import subprocess
 import sys
-import sysconfig
 
 import pytest
 import yaml
@@ -26,16 +25,23 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOCKER = ROOT / "docker"
 
 
+# The image installs Jazzy: the install runs on the project's Jazzy venv, whichever distribution this pass
+# tests (CI's Jazzy pass bootstraps it first).
+JAZZY_VENV = ROOT / ".venv" / "jazzy"
+JAZZY_SITE = JAZZY_VENV / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+
+
 def clean_env(home: pathlib.Path) -> dict[str, str]:
     """An environment without the project's venv, overlay or Python paths: only the ROS 2 wheels of the
-    project venv as the underlay (as /opt/ros would be)."""
-    venv = pathlib.Path(os.environ["ILC_VENV"])
+    project's Jazzy venv as the underlay (as /opt/ros would be)."""
+    assert JAZZY_SITE.is_dir(), f"no Jazzy venv to install the image's pins from: run make bootstrap ({JAZZY_VENV})"
+    venv = JAZZY_VENV
     env = {k: v for k, v in os.environ.items() if not k.startswith(("ILC_", "AMENT_", "COLCON_", "CMAKE_"))
            and k not in ("PYTHONPATH", "VIRTUAL_ENV", "LD_LIBRARY_PATH")}
     env["PATH"] = "/usr/local/bin:/usr/bin:/bin"
     env["AMENT_PREFIX_PATH"] = env["CMAKE_PREFIX_PATH"] = str(venv)
     # the wheels' libraries, which their bootstrapper finds only under its own sys.prefix
-    site = pathlib.Path(sysconfig.get_paths()["purelib"])
+    site = JAZZY_SITE
     env["LD_LIBRARY_PATH"] = ":".join([str(venv / "lib"), *map(str, sorted(site.glob("ros_*.libs")))])
     env["HOME"] = str(home)
     env["ROS_DISTRO"] = "jazzy"
@@ -53,14 +59,8 @@ def clone(tmp_path: pathlib.Path) -> pathlib.Path:
 def venv_on_project_packages(path: pathlib.Path) -> pathlib.Path:
     subprocess.run([sys.executable, "-m", "venv", str(path)], check=True, timeout=120)
     site = path / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
-    # The image installs Jazzy: the packages of the project's Jazzy venv, whichever distribution this
-    # pass tests (CI's Jazzy pass bootstraps it first). addsitedir: its own .pth files (the ROS wheels'
-    # library paths) apply too.
-    version = f"python{sys.version_info.major}.{sys.version_info.minor}"
-    jazzy = ROOT / ".venv" / "jazzy" / "lib" / version / "site-packages"
-    base = jazzy if jazzy.is_dir() else pathlib.Path(sysconfig.get_paths()["purelib"])
-    assert "jazzy" in str(base), f"no Jazzy venv to install the image's pins from: run make bootstrap ({base})"
-    (site / "_project_packages.pth").write_text(f"import site; site.addsitedir({str(base)!r})\n")
+    # addsitedir: the Jazzy venv's own .pth files (the ROS wheels' library paths) apply too
+    (site / "_project_packages.pth").write_text(f"import site; site.addsitedir({str(JAZZY_SITE)!r})\n")
     # console scripts are not shared by a .pth: colcon's, as pip would have written it
     colcon = path / "bin" / "colcon"
     colcon.write_text(f"#!{path}/bin/python\nimport sys\nfrom colcon_core.command import main\nsys.exit(main())\n")

@@ -13,6 +13,11 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
+# `make test ROS_DISTRO=kilted` passes its command-line variables to every nested make through
+# MAKEFLAGS; a test that runs make (or a script that does) must see what a user's shell sees.
+for _name in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL", "MAKEOVERRIDES"):
+    os.environ.pop(_name, None)
+
 
 @pytest.fixture(scope="session", autouse=True)
 def pulse_cache_dir(tmp_path_factory):

@@ -81,9 +81,6 @@ def test_printhead_ililc_through_ros_equals_offline(procs, monitor, tmp_path):
     assert [s.nrmse for s in status] == pytest.approx(nrmse, rel=1e-12)
 
 
-# One rerun: on Kilted the monitor's feedforward subscription once saw none of the restarted learner's
-# messages (run alone it passes); noted on issue 13 to find the cause.
-@pytest.mark.flaky(reruns=1)
 def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path):
     from ilc_topics.qos import FEEDFORWARD_SUB_QOS, TRIAL_QOS
 
@@ -113,9 +110,19 @@ def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path):
     learner2 = start(procs, tmp_path, "learner2", "learner", ns, learner_params)
     monitor.wait_for(lambda: 9 in status_trials(monitor, f"{ns}/learning_status"), 30, "status of trial 9")
     assert "resumed from" in log_text(tmp_path, "learner2") and "at trial 6" in log_text(tmp_path, "learner2")
-    after = [int(m.trial) for m in monitor.messages(f"{ns}/feedforward")[n_before:]]
-    # The feedforward topic keeps depth 1: the monitor, matching the new learner late, may see
-    # only its newest messages; what it sees is a tail of 6..10 (6 = the republished one).
+    # The monitor matches each of the new learner's writers on its own: its feedforward reader may
+    # match after the status reader had trial 9, and then gets the writer's transient-local history.
+    def restarted_feedforwards():
+        return [int(m.trial) for m in monitor.messages(f"{ns}/feedforward")[n_before:]]
+
+    ff_sub = monitor.subs[f"{ns}/feedforward"]
+    try:
+        monitor.wait_for(lambda: 10 in restarted_feedforwards(), 30, "the restarted learner's feedforward for trial 10")
+    except TimeoutError as e:
+        raise AssertionError(f"{e}; feedforward writers matched: {ff_sub.get_publisher_count()}; seen: "
+                             f"{restarted_feedforwards()}; learner2 log:\n{log_text(tmp_path, 'learner2')}") from e
+    after = restarted_feedforwards()
+    # What it sees is 6..10 (6 = the republished one), or a tail of it if it matched late.
     assert after and after == sorted(set(after)) and set(after) <= set(range(6, 11)) and after[-1] == 10, after
     # The plant saw every trial with the feedforward of that trial; trial 6 ran on the one that
     # the killed learner had published and saved.

@@ -14,8 +14,9 @@ runs T trials as fast as its feedforward arrives. Measured from the bag and /pro
 - with --profile: the top functions (own time) of learner host 0 and plant host 0 under cProfile.
 
 Usage: python bench/bench_fleet.py [--counts 8,32,64] [--trials T] [--samples N] [--processes P]
-       [--executor events|single|multi] [--variants] [--profile]
---variants also runs the largest K with P = 1 and 4, with the other executors and without state files.
+       [--executor events|single|multi] [--variants] [--profile] [--state-save-every N]
+--variants also runs the largest K with P = 1 and 4, with the other executors, without state files and
+with a state file written after every trial (the one-learner default; the fleet writes every 5th).
 """
 
 from __future__ import annotations
@@ -163,7 +164,7 @@ def logger_counts(log: pathlib.Path) -> dict:
 
 
 def run_fleet(count, trials, reference, processes, executor, env, work: pathlib.Path, profile: bool,
-              state_files: bool = True, log_trials: bool = False) -> dict:
+              state_files: bool = True, log_trials: bool = False, save_every: int | None = None) -> dict:
     from ilc_topics.qos import STATUS_QOS
 
     from ilc_msgs.msg import LearningStatus
@@ -172,8 +173,9 @@ def run_fleet(count, trials, reference, processes, executor, env, work: pathlib.
 
     work.mkdir(parents=True)
     nodes, hosts = fleet_graph(count, "ptype", trials, str(work), reference_file=str(reference),
-                               processes=processes, executor=executor)
-    if not state_files:  # what the state file (np.savez, fsync, rename after every update) costs
+                               processes=processes, executor=executor,
+                               **({} if save_every is None else {"state_save_every": save_every}))
+    if not state_files:  # what the state file (np.savez, fsync, rename every state_save_every updates) costs
         for n in nodes:
             if n.role == "learner":
                 n.parameters["state_file"] = ""
@@ -205,6 +207,7 @@ def run_fleet(count, trials, reference, processes, executor, env, work: pathlib.
         stop(logger)
         monitor.close()
     out = {"channels": count, "trials_per_channel": trials, "state_files": state_files, "log_trials": log_trials,
+           "state_save_every": nodes[1].parameters["state_save_every"] if state_files else None,
            "learner_processes": processes,
            "plant_processes": processes, "executor": executor, "finished": ok, "wall_seconds": wall}
     out.update(bag_figures(work / "bag"))
@@ -228,8 +231,11 @@ def main() -> int:
     parser.add_argument("--executor", default="single", choices=("single", "multi", "events"),
                         help="executor of every host process (multi: 2 threads)")
     parser.add_argument("--variants", action="store_true",
-                        help="also the largest K with P = 1 and 4, the other executors and without state files")
+                        help="also the largest K with P = 1 and 4, the other executors, without state files "
+                             "and with a state file after every trial")
     parser.add_argument("--profile", action="store_true", help="cProfile host 0 of each kind (largest K)")
+    parser.add_argument("--state-save-every", type=int, default=None,
+                        help="learners' state_save_every (default: the fleet's, ilc_nodes.graph_spec)")
     args = parser.parse_args()
     counts = [int(c) for c in args.counts.split(",")]
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 232)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -241,19 +247,23 @@ def main() -> int:
         k = np.arange(args.samples)
         reference = tmp / "reference.npy"
         np.save(reference, 0.5 * (1 - np.cos(2 * np.pi * k / args.samples)))  # the lag plant's shape at N samples
-        plan = [(c, args.processes, args.executor, False, True) for c in counts]
+        every = args.state_save_every
+        plan = [(c, args.processes, args.executor, False, True, every) for c in counts]
         if args.variants:
             big = counts[-1]
-            plan += [(big, 1, args.executor, False, True), (big, 4, args.executor, False, True)]
-            plan += [(big, args.processes, e, False, True) for e in ("single", "multi", "events") if e != args.executor]
-            plan.append((big, args.processes, args.executor, False, False))
-        if args.profile:
-            plan.append((counts[-1], args.processes, "single", True, True))  # cProfile sees the Python executor
-        for i, (c, p, t, prof, state) in enumerate(plan):
-            run = run_fleet(c, args.trials, reference, p, t, env, tmp / f"run{i}", prof, state)
+            plan += [(big, 1, args.executor, False, True, every), (big, 4, args.executor, False, True, every)]
+            plan += [(big, args.processes, e, False, True, every)
+                     for e in ("single", "multi", "events") if e != args.executor]
+            plan.append((big, args.processes, args.executor, False, False, every))
+            plan.append((big, args.processes, args.executor, False, True, 1))  # the single learner's default
+        if args.profile:  # cProfile sees the Python executor
+            plan.append((counts[-1], args.processes, "single", True, True, every))
+        for i, (c, p, t, prof, state, n) in enumerate(plan):
+            run = run_fleet(c, args.trials, reference, p, t, env, tmp / f"run{i}", prof, state, save_every=n)
             run["profiled"] = prof
             runs.append(run)
-            print(f"bench_fleet: K={c} P={p} {t} executor{'' if state else ', no state files'}"
+            saves = f", state file every {run['state_save_every']} trials" if state else ", no state files"
+            print(f"bench_fleet: K={c} P={p} {t} executor{saves}"
                   f"{' (profiled)' if prof else ''}: {run.get('trials_per_second', 0):.0f} trials/s",
                   file=sys.stderr, flush=True)
     print(json.dumps({"samples": args.samples, "cores": os.cpu_count(), "load_average_1min": os.getloadavg()[0],

@@ -81,7 +81,10 @@ def test_printhead_ililc_through_ros_equals_offline(procs, monitor, tmp_path):
     assert [s.nrmse for s in status] == pytest.approx(nrmse, rel=1e-12)
 
 
-def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path):
+@pytest.mark.parametrize("save_every", [1, 4])
+def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path, save_every):
+    """Killed after trial 5: with a save after every trial the file holds next_trial 6; saving every 4th
+    it holds 4, and the restarted learner learns 4 and 5 again from the plant's Trial history."""
     from ilc_topics.qos import FEEDFORWARD_SUB_QOS, TRIAL_QOS
 
     from ilc_msgs.msg import Feedforward, Trial
@@ -91,7 +94,8 @@ def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path):
     sub = watch_status(monitor, ns)
     monitor.subscribe(f"{ns}/feedforward", Feedforward, FEEDFORWARD_SUB_QOS)
     monitor.subscribe(f"{ns}/trial", Trial, TRIAL_QOS)
-    learner_params = {"model": "lag", "law": "ptype", "state_file": state}
+    learner_params = {"model": "lag", "law": "ptype", "state_file": state, "state_save_every": save_every}
+    saved_at = 6 if save_every == 1 else 4  # next_trial in the file after trial 5
     learner = start(procs, tmp_path, "learner1", "learner", ns, learner_params)
     monitor.wait_for(lambda: sub.get_publisher_count() > 0, 30, "learner up")
     # trial_period: the kill lands between two trials, not after the whole (fast) run
@@ -104,12 +108,12 @@ def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path):
     assert 6 in before  # the feedforward for trial 6 was published before the kill
     n_before = len(monitor.messages(f"{ns}/feedforward"))
     saved = load_state(state)  # what the restarted learner resumes from
-    assert int(saved["next_trial"]) == 6
-    np.testing.assert_array_equal(saved["feedforward"], before[6])
+    assert int(saved["next_trial"]) == saved_at
+    np.testing.assert_array_equal(saved["feedforward"], before[saved_at])
 
     learner2 = start(procs, tmp_path, "learner2", "learner", ns, learner_params)
     monitor.wait_for(lambda: 9 in status_trials(monitor, f"{ns}/learning_status"), 30, "status of trial 9")
-    assert "resumed from" in log_text(tmp_path, "learner2") and "at trial 6" in log_text(tmp_path, "learner2")
+    assert "resumed from" in log_text(tmp_path, "learner2") and f"at trial {saved_at}" in log_text(tmp_path, "learner2")
     # The monitor matches each of the new learner's writers on its own: its feedforward reader may
     # match after the status reader had trial 9, and then gets the writer's transient-local history.
     def restarted_feedforwards():
@@ -122,17 +126,22 @@ def test_learner_sigkill_resumes_from_state_file(procs, monitor, tmp_path):
         raise AssertionError(f"{e}; feedforward writers matched: {ff_sub.get_publisher_count()}; seen: "
                              f"{restarted_feedforwards()}; learner2 log:\n{log_text(tmp_path, 'learner2')}") from e
     after = restarted_feedforwards()
-    # What it sees is 6..10 (6 = the republished one), or a tail of it if it matched late.
-    assert after and after == sorted(set(after)) and set(after) <= set(range(6, 11)) and after[-1] == 10, after
+    # What it sees is saved_at..10 (the first republished), or a tail of it if it matched late.
+    assert after and after == sorted(set(after)) and set(after) <= set(range(saved_at, 11)) and after[-1] == 10, after
     # The plant saw every trial with the feedforward of that trial; trial 6 ran on the one that
     # the killed learner had published and saved.
     trials = {int(m.trial): m for m in monitor.messages(f"{ns}/trial")}
     assert sorted(trials) == list(range(10))
     assert all(int(m.feedforward_trial) == k and not m.stale for k, m in trials.items() if k > 0)
     np.testing.assert_array_equal(np.frombuffer(trials[6].input, dtype=np.float64), before[6])
-    # the statuses are those of one uninterrupted run: trials 0..9 once each, equal to offline
+    # the statuses are those of one uninterrupted run, equal to offline: trials 0..9 once each, and
+    # the relearnt ones (saved_at..5) a second time with the same figures
     status = sorted(monitor.messages(f"{ns}/learning_status"), key=lambda m: m.trial)
-    assert [int(s.trial) for s in status] == list(range(10))
-    assert_matches_offline([{"trial": int(s.trial), "nrmse": s.nrmse, "rms": s.error_rms, "max_abs": s.error_max}
-                            for s in status], "lag", "ptype", 10)
+    relearnt = list(range(saved_at, 6))
+    assert [int(s.trial) for s in status] == sorted(list(range(10)) + relearnt)
+    figures = {(int(s.trial), s.nrmse, s.error_rms, s.error_max) for s in status}
+    assert len(figures) == 10  # a relearnt trial's status repeats the first one exactly
+    assert_matches_offline([{"trial": k, "nrmse": e, "rms": r, "max_abs": m} for k, e, r, m in sorted(figures)],
+                           "lag", "ptype", 10)
     assert procs.stop(learner2) == 0
+    assert int(load_state(state)["next_trial"]) == 10  # the stop wrote what the last saves lacked

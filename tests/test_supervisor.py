@@ -107,3 +107,33 @@ def test_learner_core_reports_the_laws_own_message():
     switched = [m for m in messages if "Q switch" in m]
     assert switched and all(m == "" for m in messages if m not in switched), messages
     assert len(switched) == len(set(switched))  # each switch reported once
+
+
+def test_state_saved_every_n_trials_resumes_to_the_uninterrupted_feedforward(tmp_path):
+    """save_every = 4: after trials 0..5 the file holds next_trial 4; a learner restarted from it, given
+    the redelivered history 0..5 (0..3 recognised as processed, 4 and 5 learnt again), publishes the
+    same feedforward for trial 6 as the uninterrupted learner, bit for bit."""
+    from ilc_core.persist import load_state
+    from sim_plants.registry import get_setup
+
+    state = tmp_path / "s.npz"
+    core = LearnerCore(load_problem("lag"), "ptype", state_file=str(state), save_every=4)
+    truth = get_setup("lag").truth(core.reference, seed=0)
+    sent = []  # (index, input, output, header stamp [ns]) of each trial, as a plant's history holds them
+    for k in range(6):
+        res = truth.run_trial(core.feedforward)
+        sent.append((k, res.input, res.output, 1000 + k))
+        out = core.process(k, "lag", 1e-3, core.reference, res.input, res.output, stamp_ns=1000 + k)
+        assert out.accepted and out.save_error == ""
+    assert load_state(state)["next_trial"] == 4 and core.unsaved == 2
+
+    again = LearnerCore(load_problem("lag"), "ptype", state_file=str(state), save_every=4)
+    assert again.resumed and again.next_trial == 4
+    outs = [again.process(k, "lag", 1e-3, again.reference, u, y, stamp_ns=s) for k, u, y, s in sent]
+    assert [o.accepted for o in outs] == [False] * 4 + [True] * 2 and all(o.duplicate for o in outs[:4])
+    assert again.next_trial == 6
+    np.testing.assert_array_equal(again.feedforward, core.feedforward)
+
+    assert core.flush() == "" and load_state(state)["next_trial"] == 6 and core.flush() == ""  # a stop writes it
+    with pytest.raises(ValueError, match=r"save_every must be in \[1, 10\]"):
+        LearnerCore(load_problem("lag"), "ptype", save_every=11)

@@ -145,7 +145,7 @@ def host_learners(args=None) -> int:
         return 1
     finally:
         for node in nodes:
-            node.destroy_node()
+            node.close()
         if rclpy.ok():
             rclpy.shutdown()
 

@@ -99,6 +99,10 @@ def demo_graph(plant: str, law: str, trials: int, log_dir: str, *, seed: int = 0
 
 
 FLEET_ROOT = "/fleet"  # channel i lives in /fleet/c<iii>
+# A fleet learner writes its state file after every 5th trial: K = 64 channels learn twice as fast
+# (bench/bench_fleet.py, docs/speed.md), and a restart still resumes exactly (at most 4 trials are
+# learnt again from the Trial history, ilc_nodes.learning).
+FLEET_STATE_SAVE_EVERY = 5
 
 
 @dataclass(frozen=True)
@@ -131,12 +135,13 @@ def groups(count: int, parts: int) -> list[range]:
 
 def fleet_graph(count: int, law: str, trials: int, log_dir: str, *, plant: str = "lag", model_file: str | None = None,
                 reference_file: str = "", seed: int = 0, law_options: str = "{}", processes: int = 2,
-                executor: str = "single", threads: int = 2,
-                trial_period: float = 0.0) -> tuple[list[NodeSpec], list[HostSpec]]:
+                executor: str = "single", threads: int = 2, trial_period: float = 0.0,
+                state_save_every: int = FLEET_STATE_SAVE_EVERY) -> tuple[list[NodeSpec], list[HostSpec]]:
     """The nodes of `ilc demo --fleet COUNT` and the processes hosting them.
 
     Channel i (namespace /fleet/c<iii>) is a plant ``plant`` (or the description file's) with
-    seed ``seed + i`` and a learner with its own state file; ``processes`` learner host processes
+    seed ``seed + i`` and a learner with its own state file (written every ``state_save_every``
+    trials); ``processes`` learner host processes
     and as many plant host processes run contiguous groups of channels; one trial logger records
     every channel. Returns (node specs: logger, learners, plants; host specs: learners, plants).
     """
@@ -155,7 +160,7 @@ def fleet_graph(count: int, law: str, trials: int, log_dir: str, *, plant: str =
     for ns in spaces:
         nodes.append(NodeSpec(f"learner {ns}", "learner", "ilc_nodes", "learner", ns, parameters={
             **model, **shared, "law": law, "law_options": law_options,
-            "state_file": str(log / f"learner{ns.replace('/', '_')}.npz")}))
+            "state_file": str(log / f"learner{ns.replace('/', '_')}.npz"), "state_save_every": state_save_every}))
     for i, ns in enumerate(spaces):
         nodes.append(NodeSpec(f"plant {ns}", "plant", "sim_plants", "plant", ns, parameters={
             **plant_model, **shared, "seed": seed + i, "n_trials": trials, "wait_for_subscribers": 2,

@@ -33,7 +33,8 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
 from ilc_core.supervisor import STATE_NAMES, Supervisor
-from ilc_nodes.learning import DEFAULT_MAX_TRIAL_JUMP, TRIAL_LIMIT, LearnerCore, load_problem
+from ilc_nodes.learning import DEFAULT_MAX_TRIAL_JUMP, MAX_SAVE_EVERY, TRIAL_LIMIT, LearnerCore, load_problem
+from ilc_topics import log_line
 
 PARAMETERS = [
     Param("model", "", "built-in plant whose control model builds the law ('' = lag, or model_file)"),
@@ -50,7 +51,10 @@ PARAMETERS = [
           minimum=0.0),
     Param("converge_tolerance", 1e-3, "relative NRMSE change below which (3 trials in a row) the state is converged",
           minimum=0.0),
-    Param("state_file", "", "state file (.npz) written after every update ('' = no persistence)"),
+    Param("state_file", "", "state file (.npz) written after every state_save_every-th update and at a stop "
+          "('' = no persistence)"),
+    Param("state_save_every", 1, "write the state file after every n-th update; a restarted learner learns the "
+          "trials since from the plant's Trial history again", unit="trials", minimum=1, maximum=MAX_SAVE_EVERY),
     Param("max_trial_jump", DEFAULT_MAX_TRIAL_JUMP, "how many trials ahead of the expected one a trial index may "
           "be; a larger jump is followed only when the next trial confirms it", unit="trials", minimum=0,
           maximum=TRIAL_LIMIT - 1),
@@ -84,7 +88,7 @@ class LearnerNode(Node):
         self.core = LearnerCore(load_problem(v["model"], v["model_file"]), v["law"], law_options(v["law_options"]),
                                 reference_file=v["reference_file"], max_input=v["max_input"],
                                 supervisor=supervisor, state_file=v["state_file"],
-                                max_trial_jump=v["max_trial_jump"])
+                                max_trial_jump=v["max_trial_jump"], save_every=v["state_save_every"])
         self._lock = threading.Lock()
         self.ff_pub = self.create_publisher(Feedforward, "feedforward", FEEDFORWARD_QOS)
         self.status_pub = self.create_publisher(LearningStatus, "learning_status", STATUS_QOS)
@@ -127,8 +131,8 @@ class LearnerNode(Node):
                 self.get_logger().error(f"trial {out.trial}: {out.save_error}; learning goes on")
             self._publish_feedforward()
         self._publish_status(out)
-        self.get_logger().info(f"trial {out.trial}: NRMSE {out.metrics['nrmse']:.2e}, update "
-                               f"{1e3 * out.update_seconds:.1f} ms, {STATE_NAMES[out.state]}")
+        log_line.info(self.get_logger(), f"trial {out.trial}: NRMSE {out.metrics['nrmse']:.2e}, update "
+                                         f"{1e3 * out.update_seconds:.1f} ms, {STATE_NAMES[out.state]}")
         if out.message:
             self.get_logger().warning(f"trial {out.trial}: {STATE_NAMES[out.state]}: {out.message}"
                                       + self._publishers_note(out))
@@ -181,6 +185,14 @@ class LearnerNode(Node):
             self.get_logger().error(f"reset: {save_error}")
         return response
 
+    def close(self) -> None:
+        """Write what the state file lacks (state_save_every > 1), then destroy the node."""
+        with self._lock:
+            reason = self.core.flush()
+        if reason:
+            print(f"learner: at the stop: {reason}", file=sys.stderr)
+        self.destroy_node()
+
     def _on_hold(self, request, response):
         with self._lock:
             save_error = self.core.hold(bool(request.data))
@@ -206,7 +218,7 @@ def main(args=None):
         code = 1
     finally:
         if node is not None:
-            node.destroy_node()
+            node.close()
         if rclpy.ok():
             rclpy.shutdown()
     sys.exit(code)

@@ -4,10 +4,13 @@
 next trial and the LearningStatus fields) or a rejection with a reason. The learner node only
 converts messages and publishes. State (law state, supervisor, current feedforward, next
 trial index, fingerprints of the last trials) is written atomically to ``state_file`` after every
-update, *before* anything is published, so a learner killed at any point resumes with the
-feedforward it last computed. The state file is written once at start-up too: a folder that is
-read-only or full is an error naming the path then, not at the first trial; a write that fails
-later is reported in the Outcome (``save_error``) and learning goes on.
+``save_every``-th update (default: every one), *before* anything is published, and by ``flush``
+at a stop. A learner killed at any point resumes with the feedforward of its last save; the
+trials it learnt since (fewer than ``save_every`` <= the Trial topic's history depth) come again
+from the plant's transient-local history and are learnt again, to the same feedforward. The
+state file is written once at start-up too: a folder that is read-only or full is an error naming
+the path then, not at the first trial; a write that fails later is reported in the Outcome
+(``save_error``) and learning goes on.
 
 Trial index rule (``next_trial`` = the trial the published feedforward is for):
 
@@ -44,6 +47,7 @@ from ilc_core.supervisor import STATE_HELD, Supervisor
 TRIAL_LIMIT = 2**31          # next_trial lies in [0, TRIAL_LIMIT); trials 0 .. TRIAL_LIMIT - 2 are learnt from
 DEFAULT_MAX_TRIAL_JUMP = 10  # the Trial topic's history depth (ilc_topics.qos.TRIAL_QOS)
 RECENT_TRIALS = 16           # fingerprints kept to recognise redelivered trials (>= the history depth)
+MAX_SAVE_EVERY = DEFAULT_MAX_TRIAL_JUMP  # unsaved trials stay within the Trial history a restart redelivers
 
 
 def load_problem(model: str = "", model_file: str = "") -> ControlProblem:
@@ -104,7 +108,7 @@ class LearnerCore:
 
     def __init__(self, problem: ControlProblem, law: str = "", options: dict | None = None,
                  reference_file: str = "", max_input: float = math.inf, supervisor: Supervisor | None = None,
-                 state_file: str = "", max_trial_jump: int = DEFAULT_MAX_TRIAL_JUMP):
+                 state_file: str = "", max_trial_jump: int = DEFAULT_MAX_TRIAL_JUMP, save_every: int = 1):
         self.setup = problem
         self.model = problem.name
         self.sample_time = float(problem.sample_time)
@@ -116,6 +120,10 @@ class LearnerCore:
         if not 0 <= max_trial_jump < TRIAL_LIMIT:
             raise ValueError(f"max_trial_jump must be in [0, 2^31), got {max_trial_jump}")
         self.max_trial_jump = int(max_trial_jump)
+        if not 1 <= save_every <= MAX_SAVE_EVERY:
+            raise ValueError(f"save_every must be in [1, {MAX_SAVE_EVERY}] (the Trial history depth), got {save_every}")
+        self.save_every = int(save_every)
+        self.unsaved = 0  # trials learnt since the state file was last written
         self.supervisor = supervisor or Supervisor()
         self.state_file = pathlib.Path(state_file) if state_file else None
         self.resumed = False
@@ -193,7 +201,12 @@ class LearnerCore:
             save_state(self.state_file, state)
         except OSError as exc:
             return f"state file {self.state_file} cannot be written: {exc.strerror or exc}"
+        self.unsaved = 0
         return ""
+
+    def flush(self) -> str:
+        """Write the trials learnt since the last save (at a stop); '' when nothing was pending or written."""
+        return self.save() if self.unsaved else ""
 
     def hold(self, on: bool) -> str:
         """Hold (or resume) learning; the state file's write error, if any (see ``save``)."""
@@ -241,7 +254,8 @@ class LearnerCore:
         self.recent = (self.recent + [fingerprint])[-RECENT_TRIALS:]
         self.next_trial = trial + 1
         out.feedforward_trial = self.next_trial
-        out.save_error = self.save()
+        self.unsaved += 1
+        out.save_error = self.save() if self.unsaved >= self.save_every else ""
         return out
 
     def _order(self, trial: int, fingerprint: int) -> tuple[str, str]:

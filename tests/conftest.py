@@ -18,6 +18,12 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 for _name in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL", "MAKEOVERRIDES"):
     os.environ.pop(_name, None)
 
+# Kilted's Fast DDS 3 discovery server did not serve the multi-host graphs (no trial within 90 s, 2 of 2 runs on
+# 2026-12-23) while Jazzy's Fast DDS 2.14 does; Kilted reaches end of life on 2026-12-31, so the
+# discovery-server set-up is supported on Jazzy only (docs/nodes.md, "Several hosts").
+JAZZY_DISCOVERY_SERVER = pytest.mark.skipif(os.environ.get("ROS_DISTRO") == "kilted",
+                                            reason="discovery server: Jazzy only (Fast DDS 3 on Kilted, end of life)")
+
 
 @pytest.fixture(scope="session", autouse=True)
 def pulse_cache_dir(tmp_path_factory):

@@ -34,19 +34,13 @@ import time
 
 import numpy as np
 import pytest
-from conftest import wait_for
+from conftest import JAZZY_DISCOVERY_SERVER, wait_for
 from ros_support.netns import Lan, remove_stale, udp_only_env
 
 from ilc_nodes.bag import deserializer, read_bag
 from ilc_nodes.graph import node_command, ros_args
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
-
-# Kilted's Fast DDS 3 discovery server did not serve this graph (no trial within 90 s, 2 of 2 runs on
-# 2026-12-23) while Jazzy's Fast DDS 2.14 does; Kilted reaches end of life on 2026-12-31, so the
-# discovery-server set-up is supported on Jazzy only (docs/nodes.md, "Several hosts").
-JAZZY_DISCOVERY_SERVER = pytest.mark.skipif(os.environ.get("ROS_DISTRO") == "kilted",
-                                            reason="discovery server: Jazzy only (Fast DDS 3 on Kilted, end of life)")
 
 NS = "/lag"
 TRIALS = 50

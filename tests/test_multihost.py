@@ -13,7 +13,6 @@ Namespaces that cannot be created fail the test (NetnsError), they never skip it
 from __future__ import annotations
 
 import json
-import os
 import pathlib
 import random
 import signal
@@ -22,18 +21,13 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import JAZZY_DISCOVERY_SERVER
 from ros_support.netns import Lan, list_namespaces, remove_stale, udp_only_env
 
 from ilc_nodes import logview
 from ilc_nodes.graph import node_command, ros_args
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
-
-# Kilted's Fast DDS 3 discovery server did not serve this graph (no trial within 90 s, 2 of 2 runs on
-# 2026-12-23) while Jazzy's Fast DDS 2.14 does; Kilted reaches end of life on 2026-12-31, so the
-# discovery-server set-up is supported on Jazzy only (docs/nodes.md, "Several hosts").
-JAZZY_DISCOVERY_SERVER = pytest.mark.skipif(os.environ.get("ROS_DISTRO") == "kilted",
-                                            reason="discovery server: Jazzy only (Fast DDS 3 on Kilted, end of life)")
 
 NS = "/lag"
 TRIALS = 10

@@ -145,7 +145,8 @@ def host_learners(args=None) -> int:
         return 1
     finally:
         for node in nodes:
-            node.close()
+            node.flush_state()
+            node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
 

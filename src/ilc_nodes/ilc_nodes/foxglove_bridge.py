@@ -29,11 +29,10 @@ import time
 
 import numpy as np
 import rclpy
-from ilc_topics.parameters import Param, ParameterError, declare, init_or_exit
+from ilc_topics.node_main import run_node
+from ilc_topics.parameters import Param, ParameterError, declare
 from ilc_topics.qos import STATUS_QOS, STATUS_TOPIC, TRIAL_QOS, TRIAL_TOPIC
 from ilc_topics.validation import from_field, vector_problem
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 STATES = ("learning", "converged", "diverging", "held")  # LearningStatus.STATE_* in order
@@ -286,32 +285,16 @@ class FoxgloveBridge(Node):
             channel.close()
 
 
-def main(args=None):
-    init_or_exit("foxglove_bridge", args)
-    node = None
-    code = 0
+def _bridge() -> FoxgloveBridge:
     try:
-        node = FoxgloveBridge()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        if rclpy.ok():
-            raise  # a real failure; otherwise Ctrl-C arrived while the node was being created
-    except (ValueError, OSError) as exc:  # ParameterError is a ValueError: one line, no traceback
-        print(f"foxglove_bridge: {exc}", file=sys.stderr)
-        code = 1
+        return FoxgloveBridge()
     except ImportError as exc:
-        print(f"foxglove_bridge: {exc.name or exc} is not installed; the bridge needs the foxglove-sdk package "
-              "(requirements/common.txt)", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    sys.exit(code)
+        raise ValueError(f"{exc.name or exc} is not installed; the bridge needs the foxglove-sdk package "
+                         "(requirements/common.txt)") from None
+
+
+def main(args=None):
+    sys.exit(run_node("foxglove_bridge", _bridge, rclpy.spin, finish=FoxgloveBridge.close, args=args))
 
 
 if __name__ == "__main__":

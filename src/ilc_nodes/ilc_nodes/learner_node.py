@@ -25,10 +25,10 @@ import sys
 import threading
 
 import rclpy
-from ilc_topics.parameters import Param, ParameterError, declare, init_or_exit
+from ilc_topics.node_main import run_node
+from ilc_topics.parameters import Param, ParameterError, declare
 from ilc_topics.qos import FEEDFORWARD_QOS, STATUS_QOS, TRIAL_QOS
 from ilc_topics.validation import from_field, to_array, trial_bytes_bound
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
@@ -185,13 +185,12 @@ class LearnerNode(Node):
             self.get_logger().error(f"reset: {save_error}")
         return response
 
-    def close(self) -> None:
-        """Write what the state file lacks (state_save_every > 1), then destroy the node."""
+    def flush_state(self) -> None:
+        """At a stop: write what the state file lacks (state_save_every > 1)."""
         with self._lock:
             reason = self.core.flush()
         if reason:
             print(f"learner: at the stop: {reason}", file=sys.stderr)
-        self.destroy_node()
 
     def _on_hold(self, request, response):
         with self._lock:
@@ -205,23 +204,7 @@ class LearnerNode(Node):
 
 
 def main(args=None):
-    init_or_exit("learner", args)
-    node = None
-    code = 0
-    try:
-        node = LearnerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (KeyError, ValueError, OSError) as exc:  # ParameterError, StateFileError, LawError are ValueErrors
-        print(f"learner: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.close()
-        if rclpy.ok():
-            rclpy.shutdown()
-    sys.exit(code)
+    sys.exit(run_node("learner", LearnerNode, rclpy.spin, finish=LearnerNode.flush_state, args=args))
 
 
 if __name__ == "__main__":

@@ -20,10 +20,10 @@ import sys
 import threading
 import time
 
-import rclpy
-from ilc_topics.parameters import Param, declare, init_or_exit
+from ilc_topics.node_main import run_node
+from ilc_topics.parameters import Param, declare
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -136,26 +136,14 @@ def _load_designer() -> None:
     budget.warm_up()
 
 
+def _spin(node: PulseServerNode) -> None:
+    executor = MultiThreadedExecutor(num_threads=node.threads)
+    executor.add_node(node)
+    executor.spin()
+
+
 def main(args=None):
-    init_or_exit("pulse_server", args)
-    node = None
-    code = 0
-    try:
-        node = PulseServerNode()
-        executor = MultiThreadedExecutor(num_threads=node.threads)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:  # ParameterError: one line naming the parameter
-        print(f"pulse_server: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    sys.exit(code)
+    sys.exit(run_node("pulse_server", PulseServerNode, _spin, args=args))
 
 
 if __name__ == "__main__":

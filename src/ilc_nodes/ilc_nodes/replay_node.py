@@ -16,8 +16,9 @@ import time
 
 import rclpy
 import rclpy.duration
-from ilc_topics.parameters import Param, ParameterError, declare, init_or_exit
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from ilc_topics.node_main import run_node
+from ilc_topics.parameters import Param, ParameterError, declare
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
 from ilc_nodes.bag import read_bag
@@ -98,29 +99,17 @@ class ReplayNode(Node):
         self.done.set()
 
 
+def _spin(node: ReplayNode) -> None:
+    player = threading.Thread(target=node.play, daemon=True)
+    player.start()
+    executor = MultiThreadedExecutor(num_threads=2)
+    executor.add_node(node)
+    while rclpy.ok() and not node.done.is_set():
+        executor.spin_once(timeout_sec=0.1)
+
+
 def main(args=None):
-    init_or_exit("replay", args)
-    node = None
-    code = 0
-    try:
-        node = ReplayNode()
-        player = threading.Thread(target=node.play, daemon=True)
-        player.start()
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
-        while rclpy.ok() and not node.done.is_set():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, OSError) as exc:  # ParameterError is a ValueError: one line, no traceback
-        print(f"replay: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    sys.exit(code)
+    sys.exit(run_node("replay", ReplayNode, _spin, args=args))
 
 
 if __name__ == "__main__":

@@ -28,9 +28,9 @@ import sys
 import threading
 import time
 
-import rclpy
-from ilc_topics.parameters import Param, declare, init_or_exit
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from ilc_topics.node_main import run_node
+from ilc_topics.parameters import Param, declare
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -247,33 +247,24 @@ def main(args=None):
     # Own SIGINT/SIGTERM handling: on a stop request the logger first takes every sample the
     # middleware has already received (acknowledged to the publisher), then finalises the bag;
     # a second request ends the drain at once.
-    init_or_exit("trial_logger", args, signal_handler_options=SignalHandlerOptions.NO)
     stop, again = threading.Event(), threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: (again if stop.is_set() else stop).set())
-    node = None
-    code = 0
-    try:
-        node = TrialLoggerNode()
+
+    def make() -> TrialLoggerNode:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: (again if stop.is_set() else stop).set())
+        return TrialLoggerNode()
+
+    def spin(node: TrialLoggerNode) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not stop.is_set() and not node.failed.is_set():
             executor.spin_once(timeout_sec=0.1)
         if not node.failed.is_set():
             drain(executor, node, time.time_ns(), again)
-        code = 1 if node.failed.is_set() else 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, OSError) as exc:  # ParameterError is a ValueError: one line, no traceback
-        print(f"trial_logger: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.finish()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    sys.exit(code)
+        return 1 if node.failed.is_set() else 0
+
+    sys.exit(run_node("trial_logger", make, spin, finish=TrialLoggerNode.finish, args=args,
+                      signal_handler_options=SignalHandlerOptions.NO))
 
 
 def drain(executor, node, stop_ns: int, again: threading.Event, quiet: float = 0.15) -> None:

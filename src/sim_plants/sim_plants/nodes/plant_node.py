@@ -38,11 +38,12 @@ import time
 
 import numpy as np
 import rclpy
-from ilc_topics.parameters import ParameterError, declare, init_or_exit
+from ilc_topics.node_main import STARTUP_ERRORS, run_node
+from ilc_topics.parameters import ParameterError, declare
 from ilc_topics.qos import FEEDFORWARD_SUB_QOS, FEEDFORWARD_TOPIC, TRIAL_QOS, AckWindow
 from ilc_topics.validation import feedforward_problem, from_field, to_array
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from sim_plants.nodes.inputs import TrialInputs
@@ -102,6 +103,7 @@ class PlantNode(Node):
         self.rejected = 0
         self.startup_pulse: np.ndarray | None = None  # trial 0's input when pulse_method is set
         self._ff_publishers: list[str] = []
+        self.worker: threading.Thread | None = None  # the trial thread (run; a fleet host keeps its own)
 
         self.pub = self.create_publisher(Trial, "trial", TRIAL_QOS)
         self._acks = AckWindow(self.pub, TRIAL_QOS.depth, self.timeout, self.get_logger())
@@ -307,36 +309,28 @@ class PlantNode(Node):
                                + ("" if acked else f" (not every subscriber acknowledged within {self.timeout:g} s)"))
 
 
+def _spin(node: PlantNode) -> int:
+    """The start-up pulse, then the trial thread until done (exit_when_done) or failed; the exit status."""
+    node.fetch_pulse()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    node.worker = threading.Thread(target=node.loop, name="trials", daemon=True)
+    node.worker.start()
+    while not (node.finished.is_set() and (node.failure or node.exit_when_done)):
+        executor.spin_once(timeout_sec=0.2)
+    return 1 if node.failure else 0
+
+
+def _stop(node: PlantNode) -> None:
+    node.stop()
+    if node.worker is not None:
+        node.worker.join(5.0)
+
+
 def run(default_plant: str = "lag", node_name: str = "plant", axis: str | None = None, args=None) -> int:
     """Run one plant node until stopped, done (exit_when_done) or failed; the exit status."""
-    init_or_exit(node_name, args)
-    node = None
-    worker = None
-    try:
-        node = PlantNode(default_plant, node_name, axis)
-        node.fetch_pulse()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        worker = threading.Thread(target=node.loop, name="trials", daemon=True)
-        worker.start()
-        while not (node.finished.is_set() and (node.failure or node.exit_when_done)):
-            executor.spin_once(timeout_sec=0.2)
-        return 1 if node.failure else 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    except KeyError as exc:
-        print(f"{node_name}: {exc.args[0]}", file=sys.stderr)
-    except (ValueError, OSError, RuntimeError) as exc:
-        print(f"{node_name}: {exc}", file=sys.stderr)
-    finally:
-        if node is not None:
-            node.stop()
-            if worker is not None:
-                worker.join(5.0)
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 1
+    return run_node(node_name, lambda: PlantNode(default_plant, node_name, axis), _spin, finish=_stop, args=args,
+                    errors=(*STARTUP_ERRORS, RuntimeError))
 
 
 def main(args=None):

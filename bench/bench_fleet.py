@@ -28,7 +28,6 @@ import pathlib
 import pstats
 import random
 import re
-import signal
 import subprocess
 import sys
 import tempfile
@@ -37,22 +36,14 @@ import time
 import numpy as np
 import yaml
 
+from ilc_nodes.graph import stop_process
+
 CLK = os.sysconf("SC_CLK_TCK")
 STALL = 15.0  # [s] a run without a processed trial for this long is given up (finished: false)
 
 
 def start(argv, env, log):
     return subprocess.Popen(argv, env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
-
-
-def stop(p, timeout=30):
-    if p.poll() is None:
-        os.killpg(p.pid, signal.SIGINT)
-        try:
-            p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
 
 
 def proc_figures(pid: int) -> tuple[float, float]:
@@ -203,8 +194,8 @@ def run_fleet(count, trials, reference, processes, executor, env, work: pathlib.
         figures.update({label: proc_figures(p.pid) for label, p in procs.items() if p.poll() is None})
     finally:
         for label in [x for x in procs if x.startswith("plants")] + [x for x in procs if x.startswith("learners")]:
-            stop(procs[label])
-        stop(logger)
+            stop_process(procs[label], timeout=30)
+        stop_process(logger, timeout=30)
         monitor.close()
     out = {"channels": count, "trials_per_channel": trials, "state_files": state_files, "log_trials": log_trials,
            "state_save_every": nodes[1].parameters["state_save_every"] if state_files else None,

@@ -26,7 +26,6 @@ import json
 import os
 import pathlib
 import random
-import signal
 import subprocess
 import sys
 import tempfile
@@ -34,20 +33,11 @@ import time
 
 import numpy as np
 
+from ilc_nodes.graph import stop_process
+
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
 
 LAWS = {"lag": "ptype", "printhead": "ililc"}
-
-
-def stop(p, sig=signal.SIGINT, timeout=30):
-    if p.poll() is None:
-        os.killpg(p.pid, sig)
-        try:
-            p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-    return p.returncode
 
 
 def run_graph(plant, trials, ref, env, work, prefix=lambda host: [], logger_env=None) -> None:
@@ -73,7 +63,7 @@ def run_graph(plant, trials, ref, env, work, prefix=lambda host: [], logger_env=
         wait_for_line(work / "learner.log", f"trial {trials - 1}: NRMSE", 30.0)  # its answer to the last trial
     finally:
         for p in (plant_p, logger, learner):  # the logger drains what the learner published
-            stop(p)
+            stop_process(p, timeout=30)
 
 
 def wait_for_line(path, text: str, timeout: float) -> None:
@@ -137,7 +127,7 @@ def three_hosts(plant, trials, ref, base_env, work, discovery_server: bool) -> d
             run_graph(plant, trials, ref, env, work, prefix=lan.prefix_command, logger_env=logger_env)
         finally:
             if server is not None:
-                stop(server)
+                stop_process(server, timeout=30)
         after = {h: lan.counters(h) for h in lan.hosts}
     out = latencies(work / "bag")
     out["veth_bytes"] = {h: {"rx": after[h]["rx_bytes"] - before[h]["rx_bytes"],

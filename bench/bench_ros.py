@@ -23,7 +23,6 @@ import json
 import os
 import pathlib
 import random
-import signal
 import subprocess
 import sys
 import tempfile
@@ -31,23 +30,14 @@ import time
 
 import numpy as np
 
+from ilc_nodes.graph import stop_process
+
 
 def start(node, ns, params, env, log):
     from ilc_nodes.graph import node_command, ros_args
 
     return subprocess.Popen(node_command(node) + ros_args(ns, params), env=env, stdout=open(log, "w"),
                             stderr=subprocess.STDOUT, start_new_session=True)
-
-
-def stop(p, sig=signal.SIGINT, timeout=30):
-    if p.poll() is None:
-        os.killpg(p.pid, sig)
-        try:
-            p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-    return p.returncode
 
 
 def bench_graph(plant, law, trials, env, work, monitor, with_logger=True):
@@ -71,7 +61,7 @@ def bench_graph(plant, law, trials, env, work, monitor, with_logger=True):
     monitor.wait_for(lambda: len(monitor.messages(f"{ns}/learning_status")) >= trials, 60 + trials, "all trials")
     for p in (plant_p, learner, logger):
         if p is not None:
-            stop(p)
+            stop_process(p, timeout=30)
     statuses = monitor.messages(f"{ns}/learning_status")
     logged = None
     if with_logger:

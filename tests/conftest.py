@@ -69,17 +69,9 @@ class Processes:
         return self.start([sys.executable, *args], **kw)
 
     def stop(self, p: subprocess.Popen, sig=signal.SIGINT, timeout=10.0) -> int:
-        if p.poll() is None:
-            try:
-                os.killpg(p.pid, sig)
-            except ProcessLookupError:
-                pass
-            try:
-                p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait(5)
-        return p.returncode
+        from ilc_nodes.graph import stop_process
+
+        return stop_process(p, sig, timeout)
 
     def stop_all(self):
         for p in reversed(self.procs):

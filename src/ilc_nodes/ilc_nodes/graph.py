@@ -89,6 +89,22 @@ def local_env(domain_id: int | None = None) -> dict:
     return env
 
 
+def stop_process(p: subprocess.Popen, sig=signal.SIGINT, timeout: float = 10.0) -> int:
+    """Signal the process group of ``p`` (started with start_new_session), wait up to ``timeout`` [s],
+    then SIGKILL it; its exit status."""
+    if p.poll() is None:
+        try:
+            os.killpg(p.pid, sig)
+        except ProcessLookupError:
+            pass
+        try:
+            p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(5)
+    return p.returncode
+
+
 class Graph:
     """Processes started together and stopped together (SIGINT, then SIGKILL after a timeout)."""
 
@@ -121,17 +137,4 @@ class Graph:
         order = [x for x in self.procs if label_order and x[0] in label_order]
         order.sort(key=lambda x: label_order.index(x[0]) if label_order else 0)
         order += [x for x in reversed(self.procs) if x not in order]
-        codes = {}
-        for label, p in order:
-            if p.poll() is None:
-                try:
-                    os.killpg(p.pid, signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-                try:
-                    p.wait(timeout)
-                except subprocess.TimeoutExpired:
-                    os.killpg(p.pid, signal.SIGKILL)
-                    p.wait(5)
-            codes[label] = p.returncode
-        return codes
+        return {label: stop_process(p, timeout=timeout) for label, p in order}

@@ -17,7 +17,8 @@ from ilc_core.inversion import InversionError
 from ilc_core.law import LawError
 from sim_plants.cart_pendulum import model as cp
 from sim_plants.cart_pendulum.setup import NOMINAL, TS, CartPendulumSetup, G
-from sim_plants.experiment import ExperimentError, run_experiment
+from sim_plants.experiment import run_experiment
+from sim_plants.trial_loop import ExperimentError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SETUP = CartPendulumSetup()

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from ilc_core.law import LawError
-from sim_plants.experiment import run_trials
 from sim_plants.lti_nmp.setup import A, B, C, LtiNmpSetup
+from sim_plants.trial_loop import run_trials
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SETUP = LtiNmpSetup()

@@ -19,6 +19,7 @@ import numpy as np
 
 from ilc_core.law import as_trial_vector
 from ilc_core.problem import ControlProblem
+from sim_plants.trial_loop import run_trials
 
 
 @dataclass(frozen=True)
@@ -81,9 +82,7 @@ class PlantSetup(ControlProblem):
 
     def run_experiment(self, law: str, trials: int, seed: int = 0, model_error=None,
                        reference_path=None, options: dict | None = None) -> dict:
-        """Offline experiment (see sim_plants.experiment); setups with several axes override it."""
-        from sim_plants.experiment import run_trials
-
+        """Offline experiment (sim_plants.trial_loop.run_trials); setups with several axes override it."""
         reference = self.reference(reference_path)
         learner = self.make_law(law, reference, options)
         truth = self.truth(reference, seed=seed, model_error=model_error)

@@ -79,7 +79,8 @@ def experiment_setup(args):
 
 def run(args):
     from ilc_nodes.cli.progress import Counter
-    from sim_plants.experiment import TRIAL_PROGRESS, run_experiment
+    from sim_plants.experiment import run_experiment
+    from sim_plants.trial_loop import TRIAL_PROGRESS
 
     try:
         setup = experiment_setup(args)

@@ -158,12 +158,12 @@ class EjetSetup(PlantSetup):
         return learner
 
     def run_experiment(self, law, trials, seed=0, model_error=None, reference_path=None, options=None):
-        """As sim_plants.experiment.run_trials, plus per-trial saturation and deposited volume.
+        """As sim_plants.trial_loop.run_trials, plus per-trial saturation and deposited volume.
 
         If the truth leaves the model's validity (EjetValidityError) the experiment stops
         there; the completed trials are returned with ``"stopped"`` giving the reason.
         """
-        from sim_plants.experiment import report_trial
+        from sim_plants.trial_loop import report_trial
 
         if trials < 1:
             raise ValueError(f"trials must be >= 1, got {trials}")

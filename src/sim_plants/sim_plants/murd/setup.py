@@ -181,7 +181,7 @@ class MurdSetup(PlantSetup):
 
     def run_experiment(self, law, trials, seed=0, model_error=None, reference_path=None, options=None) -> dict:
         """Trials of the three axes with the same law name, options and seed; per-trial contour error."""
-        from sim_plants.experiment import report_trial
+        from sim_plants.trial_loop import report_trial
 
         if trials < 1:
             raise ValueError(f"trials must be >= 1, got {trials}")

@@ -26,7 +26,6 @@ import json
 import os
 import pathlib
 import pstats
-import random
 import re
 import subprocess
 import sys
@@ -36,7 +35,7 @@ import time
 import numpy as np
 import yaml
 
-from ilc_nodes.graph import stop_process
+from ilc_nodes.graph import free_domain_id, stop_process
 
 CLK = os.sysconf("SC_CLK_TCK")
 STALL = 15.0  # [s] a run without a processed trial for this long is given up (finished: false)
@@ -229,7 +228,7 @@ def main() -> int:
                         help="learners' state_save_every (default: the fleet's, ilc_nodes.graph_spec)")
     args = parser.parse_args()
     counts = [int(c) for c in args.counts.split(",")]
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 232)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
     runs = []
     with tempfile.TemporaryDirectory(prefix="bench_fleet_") as tmp:

@@ -32,7 +32,6 @@ import json
 import math
 import os
 import pathlib
-import random
 import resource
 import signal
 import statistics
@@ -42,6 +41,8 @@ import tempfile
 import time
 
 import numpy as np
+
+from ilc_nodes.graph import free_domain_id
 
 COUNTER = r"""
 import sys, threading, time, rclpy
@@ -268,7 +269,7 @@ def main():
     from ilc_nodes.monitor import Monitor
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    domain = random.randint(101, 200)
+    domain = free_domain_id()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
     data = payloads(args.samples, args.trials)
     mb = sum(map(len, data)) / 1e6

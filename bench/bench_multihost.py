@@ -25,7 +25,6 @@ import argparse
 import json
 import os
 import pathlib
-import random
 import subprocess
 import sys
 import tempfile
@@ -33,7 +32,7 @@ import time
 
 import numpy as np
 
-from ilc_nodes.graph import stop_process
+from ilc_nodes.graph import free_domain_id, stop_process
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
 
@@ -143,7 +142,7 @@ def main() -> None:
     args = ap.parse_args()
     from sim_plants.registry import get_setup
 
-    base = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 232)), PYTHONUNBUFFERED="1")
+    base = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()), PYTHONUNBUFFERED="1")
     with tempfile.TemporaryDirectory(prefix="bench_multihost_") as tmp:
         tmp = pathlib.Path(tmp)
         base["ROS_LOG_DIR"] = str(tmp / "ros_log")

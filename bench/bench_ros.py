@@ -22,7 +22,6 @@ import argparse
 import json
 import os
 import pathlib
-import random
 import subprocess
 import sys
 import tempfile
@@ -30,7 +29,7 @@ import time
 
 import numpy as np
 
-from ilc_nodes.graph import stop_process
+from ilc_nodes.graph import free_domain_id, stop_process
 
 
 def start(node, ns, params, env, log):
@@ -161,7 +160,7 @@ def main():
     plant, law = "printhead", "ililc"
     runs = {}
     for label, with_logger in (("with_logger", True), ("without_logger", False)):
-        domain = random.randint(101, 232)
+        domain = free_domain_id()
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
         with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp:
             work = pathlib.Path(tmp)

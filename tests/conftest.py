@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -43,7 +42,9 @@ def ros_env(tmp_path):
     """Environment for child ROS processes: random ROS_DOMAIN_ID, localhost-only discovery,
     ROS logs under tmp_path."""
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(random.randint(1, 232))
+    from ilc_nodes.graph import free_domain_id
+
+    env["ROS_DOMAIN_ID"] = str(free_domain_id())
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["ROS_LOG_DIR"] = str(tmp_path / "ros_log")
     env["PYTHONUNBUFFERED"] = "1"

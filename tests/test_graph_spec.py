@@ -71,3 +71,28 @@ def test_lag_parameter_file_starts_the_real_nodes(procs, tmp_path):
     assert (tmp_path / "ilc_log" / "learner_lag.npz").is_file()
     procs.stop_all()
     assert any((tmp_path / "ilc_log" / "bag").glob("*.mcap"))
+
+
+def test_free_domain_id_avoids_a_domain_whose_rtps_ports_are_bound():
+    import socket
+
+    from ilc_nodes.graph import DOMAIN_IDS, free_domain_id
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for d in (7, 150):  # a domain's first unicast metatraffic port, 7400 + 250 d + 10
+            try:
+                s.bind(("127.0.0.1", 7400 + 250 * d + 10))
+                break
+            except OSError:
+                continue  # that port is taken already: the domain is in use either way
+        taken = (s.getsockname()[1] - 7400) // 250
+        draws = {free_domain_id() for _ in range(2000)}
+    assert taken not in draws and draws <= set(DOMAIN_IDS) and len(draws) > 100
+
+
+@pytest.mark.ros
+def test_free_domain_id_avoids_the_domain_of_a_live_participant(monitor, ros_env):
+    from ilc_nodes.graph import free_domain_id
+
+    domain = int(ros_env["ROS_DOMAIN_ID"])  # the monitor's Fast DDS participant lives there
+    assert domain not in {free_domain_id() for _ in range(2000)}

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import pathlib
-import random
 import signal
 import subprocess
 import sys
@@ -25,7 +24,7 @@ from conftest import JAZZY_DISCOVERY_SERVER
 from ros_support.netns import Lan, list_namespaces, remove_stale, udp_only_env
 
 from ilc_nodes import logview
-from ilc_nodes.graph import node_command, ros_args
+from ilc_nodes.graph import free_domain_id, node_command, ros_args
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 
@@ -60,7 +59,7 @@ def net_env(ros_env, tmp_path, discovery_server: str = "") -> dict:
     or the discovery server), UDP only, a random domain."""
     env = udp_only_env(ros_env, tmp_path)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
-    env["ROS_DOMAIN_ID"] = str(random.randint(1, 232))
+    env["ROS_DOMAIN_ID"] = str(free_domain_id())
     if discovery_server:
         env["ROS_DISCOVERY_SERVER"] = discovery_server
     return env

@@ -77,6 +77,30 @@ def ros_args(namespace: str = "", params: dict | None = None, name: str = "") ->
     return out
 
 
+DOMAIN_IDS = range(1, 233)  # ROS_DOMAIN_IDs that are safe on Linux (ROS 2 docs: 0..232; 0 is everyone's default)
+_RTPS_PORT_BASE, _RTPS_DOMAIN_GAIN = 7400, 250  # a domain's RTPS ports: 7400 + 250 d .. + 249 (DDSI-RTPS 9.6.1.1)
+
+
+def free_domain_id() -> int:
+    """A random ROS_DOMAIN_ID in DOMAIN_IDS that no process in this network namespace uses (none of its
+    RTPS ports is bound to a UDP socket), so a private graph never meets another graph's nodes."""
+    used = {(port - _RTPS_PORT_BASE) // _RTPS_DOMAIN_GAIN for port in _bound_udp_ports() if port >= _RTPS_PORT_BASE}
+    free = [d for d in DOMAIN_IDS if d not in used]
+    return random.choice(free or list(DOMAIN_IDS))
+
+
+def _bound_udp_ports() -> set[int]:
+    """Local ports of this network namespace's UDP sockets (/proc/net/udp, udp6; empty where absent)."""
+    ports = set()
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            lines = pathlib.Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        ports.update(int(line.split()[1].rsplit(":", 1)[1], 16) for line in lines if line.strip())
+    return ports
+
+
 def local_env(domain_id: int | None = None) -> dict:
     """Environment for child nodes: localhost discovery unless the user chose otherwise, a domain id."""
     env = dict(os.environ)
@@ -85,7 +109,7 @@ def local_env(domain_id: int | None = None) -> dict:
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     elif "ROS_DOMAIN_ID" not in env:
-        env["ROS_DOMAIN_ID"] = str(random.randint(1, 232))
+        env["ROS_DOMAIN_ID"] = str(free_domain_id())
     return env
 
 

@@ -27,7 +27,7 @@ import threading
 import rclpy
 from ilc_topics.node_main import run_node
 from ilc_topics.parameters import Param, ParameterError, declare
-from ilc_topics.qos import FEEDFORWARD_QOS, STATUS_QOS, TRIAL_QOS
+from ilc_topics.qos import FEEDFORWARD_QOS, STATUS_WRITER_QOS, TRIAL_QOS
 from ilc_topics.validation import from_field, to_array, trial_bytes_bound
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -91,7 +91,7 @@ class LearnerNode(Node):
                                 max_trial_jump=v["max_trial_jump"], save_every=v["state_save_every"])
         self._lock = threading.Lock()
         self.ff_pub = self.create_publisher(Feedforward, "feedforward", FEEDFORWARD_QOS)
-        self.status_pub = self.create_publisher(LearningStatus, "learning_status", STATUS_QOS)
+        self.status_pub = self.create_publisher(LearningStatus, "learning_status", STATUS_WRITER_QOS)
         # raw: a Trial is judged by its serialised size before it is deserialised (a 240 MB message is refused
         # without the copies deserialisation makes)
         self._max_trial_bytes = trial_bytes_bound(self.core.reference.size)

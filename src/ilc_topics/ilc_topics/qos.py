@@ -26,10 +26,15 @@ FEEDFORWARD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=TRIAL_QOS.de
 # What a plant subscribes with: as deep, so that a burst of feedforward (a restart) is not collapsed.
 FEEDFORWARD_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=FEEDFORWARD_QOS.depth,
                                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# LearningStatus: reliable, transient-local, keep-last 100, so that a monitor or logger that joins
-# late (or discovers the topic after the first trials) still gets the recent history.
+# LearningStatus, as monitors read it: reliable, transient-local, keep-last 100, so that a monitor that
+# joins late (or discovers the topic after the first trials) still gets the recent history.
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# What the learner publishes LearningStatus with: its last 1000 (~150 B each), so that the trial logger
+# (a keep-all reader) matched late still gets every status of a fast start: at 300 trials/s a match
+# 0.4 s after the first trial had cost the first 22 with depth 100 (tests/test_logger_completeness.py).
+STATUS_WRITER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class AckWindow:

@@ -19,7 +19,7 @@ from ilc_topics.validation import to_array
 from websockets.sync.client import connect
 
 from ilc_msgs.msg import LearningStatus, Trial
-from ilc_nodes.foxglove_bridge import LearningCurve, status_record, trial_record
+from ilc_nodes.foxglove_bridge import LearningCurve, Resends, status_record, trial_record
 from ilc_nodes.graph import node_command, ros_args
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(180)]
@@ -164,6 +164,33 @@ def test_learning_curve_keeps_history_replaces_repeats_and_restarts():
     assert curve.record()["error_rms"] == [1.0, 0.4, 0.2]
     curve.add(status(0, 0.9))  # a restarted plant
     assert curve.record()["trial"] == [0] and curve.record()["nrmse"] == [0.9]
+
+
+def test_resends_only_what_a_new_subscriber_cannot_have_had_live():
+    class Channel:
+        def __init__(self, topic):
+            self.name, self.sent = topic, []
+
+        def topic(self):  # as foxglove.Channel
+            return self.name
+
+        def log(self, message, log_time):
+            self.sent.append(message)
+
+    trial, curve = Channel("/ns/trial"), Channel("/ns/learning_curve")
+    resends = Resends()
+    resends.log(trial, b"t0", 0)
+    resends.subscribed("/ns/trial")  # subscribed after t0: needs it again
+    resends.subscribed("/ns/learning_curve")  # nothing logged yet, nothing newer either: due (empty curve)
+    assert resends.due() == {"/ns/trial", "/ns/learning_curve"}
+    assert resends.due() == set()  # the subscriptions are forgotten once served
+    resends.subscribed("/ns/trial")
+    resends.log(trial, b"t1", 1)  # reached the subscriber live
+    assert resends.due() == set()
+    resends.subscribed("/ns/trial")  # one early subscriber (had t1 live) and one late: the late one needs t2
+    resends.log(trial, b"t2", 2)
+    resends.subscribed("/ns/trial")
+    assert resends.due() == {"/ns/trial"} and trial.sent == [b"t0", b"t1", b"t2"] and curve.sent == []
 
 
 # --- real processes ---

@@ -9,7 +9,7 @@ Subscribes to ``NS/learning_status`` and ``NS/trial`` (rclpy) and serves three J
   viewer that connects late sees the whole curve in one message;
 - ``NS/trial``: the latest trial's time axis k*T [s], reference, output, error e = r - y and input.
 
-The latest trial and curve are sent again whenever a client subscribes. A Trial that cannot be shown
+The latest trial and curve are sent again when a client subscribes and has not had them live. A Trial that cannot be shown
 (unequal array lengths, non-finite samples, a bad sample time, more than ``max_samples`` samples) is
 logged and reported to the viewers as a warning; the last good trial stays on the channel.
 
@@ -202,13 +202,45 @@ def resolve_namespace(value: str, node_namespace: str) -> str:
     return ns.rstrip("/")
 
 
-def _listener(event: threading.Event):
-    """A foxglove ServerListener whose on_subscribe sets ``event`` (the latest messages are sent again)."""
+class Resends:
+    """Which channels a new subscriber may lack the latest message of (subscriptions arrive on the server's
+    thread, messages on the node's).
+
+    A subscription remembers how many messages its channel had counted; at the next check the latest
+    message is sent again only if none was counted since, i.e. none can have reached the subscriber live.
+    A message is counted before it is logged, so one logged just before a subscription is never missed (at
+    worst a subscriber gets it twice). The WebSocket server is one sink: a resend reaches every subscriber
+    of the channel.
+    """
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.counted: collections.Counter[str] = collections.Counter()
+        self.waiting: dict[str, set[int]] = collections.defaultdict(set)
+
+    def log(self, channel, message: bytes, log_time: int) -> None:
+        self.counted[channel.topic()] += 1
+        channel.log(message, log_time=log_time)
+
+    def subscribed(self, topic: str) -> None:
+        with self.lock:
+            self.waiting[topic].add(self.counted[topic])
+
+    def due(self) -> set[str]:
+        """The topics whose latest message a subscriber may not have had; forgets the subscriptions."""
+        with self.lock:
+            topics = {topic for topic, counts in self.waiting.items() if self.counted[topic] in counts}
+            self.waiting.clear()
+        return topics
+
+
+def _listener(resends: Resends):
+    """A foxglove ServerListener that tells ``resends`` of every subscription."""
     from foxglove.websocket import ServerListener
 
     class Listener(ServerListener):
         def on_subscribe(self, client, channel) -> None:
-            event.set()
+            resends.subscribed(channel.topic)
 
     return Listener()
 
@@ -226,7 +258,7 @@ class FoxgloveBridge(Node):
         ns = resolve_namespace(v["namespace"], self.get_namespace())
         self.curve = LearningCurve(v["history"])
         self.latest_trial: tuple[bytes, int] | None = None
-        self.resend = threading.Event()
+        self.resends = Resends()
         self.server = self._start_server(foxglove, v["host"], v["port"], ns)
         self.channels = {name: foxglove.Channel(f"{ns}/{name}", schema=schema)
                          for name, schema in ((STATUS_TOPIC, STATUS_SCHEMA), (CURVE_TOPIC, CURVE_SCHEMA),
@@ -240,7 +272,7 @@ class FoxgloveBridge(Node):
             raise ParameterError("parameter host: an address is required, e.g. 127.0.0.1")
         try:
             server = foxglove.start_server(name=f"ilc-ros {ns or '/'}", host=host, port=port,
-                                           server_listener=_listener(self.resend))
+                                           server_listener=_listener(self.resends))
         except RuntimeError as exc:
             reason = str(exc).removeprefix("FoxgloveError: ")
             raise OSError(f"cannot serve on {host}:{port}: {reason}") from None
@@ -257,7 +289,7 @@ class FoxgloveBridge(Node):
         log_time = stamp_ns(msg.header.stamp)
         self.channels[STATUS_TOPIC].log(_encode(record), log_time=log_time)
         self.curve.add(record)
-        self.channels[CURVE_TOPIC].log(_encode(self.curve.record()), log_time=log_time)
+        self.resends.log(self.channels[CURVE_TOPIC], _encode(self.curve.record()), log_time)
 
     def _on_trial(self, msg) -> None:
         record, problem = trial_record(msg, self.max_samples)
@@ -267,17 +299,16 @@ class FoxgloveBridge(Node):
             self.server.publish_status(text, self.fox.StatusLevel.Warning, "bad_trial")
             return
         self.latest_trial = (_encode(record), stamp_ns(msg.header.stamp))
-        self.channels[TRIAL_TOPIC].log(self.latest_trial[0], log_time=self.latest_trial[1])
+        self.resends.log(self.channels[TRIAL_TOPIC], *self.latest_trial)
 
     def _resend_latest(self) -> None:
-        """A client subscribed since the last check: send the latest trial and curve (views of the latest)."""
-        if not self.resend.is_set():
-            return
-        self.resend.clear()
-        if self.latest_trial is not None:
-            self.channels[TRIAL_TOPIC].log(self.latest_trial[0], log_time=self.latest_trial[1])
-        if self.curve.rows:
-            self.channels[CURVE_TOPIC].log(_encode(self.curve.record()), log_time=time.time_ns())
+        """Send the latest trial and curve again to subscribers that have not had them (views of the latest)."""
+        due = self.resends.due()
+        trial, curve = self.channels[TRIAL_TOPIC], self.channels[CURVE_TOPIC]
+        if trial.topic() in due and self.latest_trial is not None:
+            trial.log(self.latest_trial[0], log_time=self.latest_trial[1])
+        if curve.topic() in due and self.curve.rows:
+            curve.log(_encode(self.curve.record()), log_time=time.time_ns())
 
     def close(self) -> None:
         self.server.stop()

@@ -114,3 +114,17 @@ def test_sigterm_to_ilc_run_stops_the_node_without_orphan(logging_run, tmp_path)
     wait_for(lambda: not process_group(logger.pid), 5, "no process of `./ilc run` left")
     assert not alive(node_pid)
     assert_complete_bag(out, tmp_path / "logger.log")
+
+
+@pytest.mark.parametrize("domain", [None, "17"])
+def test_a_node_run_by_the_user_keeps_the_users_domain(monkeypatch, domain):
+    from ilc_nodes.cli.run import user_env
+
+    monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE", raising=False)
+    if domain is None:
+        monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    else:
+        monkeypatch.setenv("ROS_DOMAIN_ID", domain)
+    env = user_env()
+    assert env.get("ROS_DOMAIN_ID") == domain  # unset stays unset (= domain 0, as under `ros2 run`)
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"

@@ -101,11 +101,18 @@ def _bound_udp_ports() -> set[int]:
     return ports
 
 
-def local_env(domain_id: int | None = None) -> dict:
-    """Environment for child nodes: localhost discovery unless the user chose otherwise, a domain id."""
+def localhost_env() -> dict:
+    """This process's environment for a child node: localhost discovery unless the user chose otherwise,
+    unbuffered output; the domain as the user set it."""
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def local_env(domain_id: int | None = None) -> dict:
+    """localhost_env() on domain ``domain_id`` (None: the user's ROS_DOMAIN_ID, unset = a free random one)."""
+    env = localhost_env()
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     elif "ROS_DOMAIN_ID" not in env:

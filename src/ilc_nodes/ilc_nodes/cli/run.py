@@ -35,12 +35,9 @@ def run(args):
 def user_env() -> dict:
     """The node's environment: localhost discovery unless the user chose otherwise, and the
     user's ROS_DOMAIN_ID (unset = 0, as under `ros2 run`), never a random one."""
-    from ilc_nodes.graph import local_env
+    from ilc_nodes.graph import localhost_env
 
-    env = local_env()
-    if "ROS_DOMAIN_ID" not in os.environ:
-        env.pop("ROS_DOMAIN_ID", None)
-    return env
+    return localhost_env()
 
 
 def exec_node(argv: list[str], env: dict) -> None:

@@ -9,7 +9,8 @@ from trial to trial, the output carries fresh noise as a real plant's does) go t
    baseline of the bag writer.
 3. ``bag_writer``: ``ilc_nodes.bag.BagWriter`` (what the logger's writer thread runs), in process.
 4. ``dds``: a bare raw subscriber process that only counts the bytes (the transport's ceiling:
-   Fast DDS on localhost, reliable, at most ``--in-flight`` unacknowledged messages).
+   Fast DDS on localhost, reliable). The publisher lets at most ``--window`` messages go
+   unacknowledged, through the plant's own ``AckWindow`` (default TRIAL_QOS depth, as a plant).
 5. ``logger``: the real ``trial_logger`` process, from the first publish until the bag is
    finalised (SIGINT, summary, footer, fsync: its "finalised" line), and the drops (published
    minus in the bag); ``stop_seconds``: SIGINT -> finalised, ``exit_seconds``: -> process exit.
@@ -22,7 +23,7 @@ writer stages and the publisher; ``child_cpu_seconds``: the subscriber or logger
 a shared machine the wall-clock rates vary with the load, the CPU cost much less. Each stage
 publishes on a fresh topic (the publisher's transient-local history must not reach the next).
 MB are 10^6 bytes of message payload (CDR). Usage:
-python bench/bench_logger.py [--trials K] [--samples N] [--compression zstd|lz4|none] [--repeat R]
+python bench/bench_logger.py [--trials K] [--samples N] [--compression zstd|lz4|none] [--repeat R] [--window W]
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ import tempfile
 import time
 
 import numpy as np
+from ilc_topics.qos import TRIAL_QOS
 
 from ilc_nodes.graph import free_domain_id
 
@@ -141,17 +143,18 @@ def bag_writer(data: list[bytes], directory: pathlib.Path, compression: str) -> 
             "read_back_identical": [m.data for m in back] == data}
 
 
-def publish_all(monitor, topic: str, data: list[bytes], in_flight: int) -> float:
-    from ilc_topics.qos import TRIAL_QOS
+def publish_all(monitor, topic: str, data: list[bytes], window: int) -> float:
+    """Publish ``data`` as a plant does: through an AckWindow of ``window`` unacknowledged messages."""
+    from ilc_topics.qos import TRIAL_QOS, AckWindow
 
     from ilc_msgs.msg import Trial
 
     pub = monitor.publisher(topic, Trial, TRIAL_QOS)
+    acks = AckWindow(pub, window, timeout=60.0, logger=monitor.node.get_logger())
     t0 = time.perf_counter()
     for j, d in enumerate(data):
+        acks.wait(f"message {j}")
         pub.publish(d)
-        if j % in_flight == in_flight - 1:
-            pub.wait_for_all_acked()  # reliable: never more than in_flight unacknowledged messages
     pub.wait_for_all_acked()
     return t0
 
@@ -166,12 +169,12 @@ def wait_matched(monitor, topic: str) -> None:
     time.sleep(0.5)
 
 
-def dds(data: list[bytes], env: dict, monitor, in_flight: int, topic: str) -> dict:
+def dds(data: list[bytes], env: dict, monitor, window: int, topic: str) -> dict:
     p = subprocess.Popen([sys.executable, "-c", COUNTER, str(len(data)), topic], env=env, stdout=subprocess.PIPE,
                          text=True, start_new_session=True)
     try:
         wait_matched(monitor, topic)
-        t0 = publish_all(monitor, topic, data, in_flight)
+        t0 = publish_all(monitor, topic, data, window)
         out, _ = p.communicate(timeout=120)
         seconds = time.perf_counter() - t0
     finally:
@@ -182,7 +185,7 @@ def dds(data: list[bytes], env: dict, monitor, in_flight: int, topic: str) -> di
     return {"seconds": seconds, "received": count, "received_mb": nbytes / 1e6}
 
 
-def logger(data: list[bytes], env: dict, monitor, in_flight: int, work: pathlib.Path, compression: str,
+def logger(data: list[bytes], env: dict, monitor, window: int, work: pathlib.Path, compression: str,
            topic: str) -> dict:
     from ilc_nodes.bag import read_bag
     from ilc_nodes.graph import node_command, ros_args
@@ -195,7 +198,7 @@ def logger(data: list[bytes], env: dict, monitor, in_flight: int, work: pathlib.
             env=env, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         wait_matched(monitor, topic)
-        t0 = publish_all(monitor, topic, data, in_flight)
+        t0 = publish_all(monitor, topic, data, window)
         t_acked = time.perf_counter()
         os.killpg(p.pid, signal.SIGINT)
         while p.poll() is None and "finalised" not in log.read_text():  # the logger's last line
@@ -263,7 +266,8 @@ def main():
     ap.add_argument("--samples", type=int, default=100_000)
     ap.add_argument("--compression", default="zstd", choices=("zstd", "lz4", "none"))
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--in-flight", type=int, default=4, help="unacknowledged messages the publisher allows")
+    ap.add_argument("--window", type=int, default=TRIAL_QOS.depth,
+                    help="unacknowledged messages the publisher allows (default: the plant's, TRIAL_QOS depth)")
     args = ap.parse_args()
     from ilc_nodes.graph import node_command, ros_args
     from ilc_nodes.monitor import Monitor
@@ -286,8 +290,8 @@ def main():
                 runs["raw_file"].append(timed(raw_file, data, d / "raw.bin"))
                 runs["mcap_writer"].append(timed(mcap_writer, data, d / "baseline.mcap", args.compression))
                 runs["bag_writer"].append(timed(bag_writer, data, d / "bag", args.compression))
-                runs["dds"].append(timed(dds, data, env, monitor, args.in_flight, f"/bench/dds_{r}"))
-                runs["logger"].append(timed(logger, data, env, monitor, args.in_flight, d, args.compression,
+                runs["dds"].append(timed(dds, data, env, monitor, args.window, f"/bench/dds_{r}"))
+                runs["logger"].append(timed(logger, data, env, monitor, args.window, d, args.compression,
                                             f"/bench/logger_{r}"))
                 runs["dds_idle"].append(timed(idle, [sys.executable, "-c", COUNTER, "1", f"/bench/idle_{r}"], env,
                                               monitor, f"/bench/idle_{r}"))

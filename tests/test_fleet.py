@@ -180,3 +180,20 @@ def test_fleet_bad_options_are_one_line_errors(ros_env, tmp_path):
                        (["--fleet", "2", "--law", "ililc"], "ililc")):
         p = ilc(["demo", *args, "--log", str(tmp_path / "x")], ros_env, timeout=60)
         assert p.returncode != 0 and text in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("host, node, params, text", [
+    ("learners", "learner", {"model": "nope"}, "nope"),
+    ("plants", "plant", {"trial_period": -1.0}, "trial_period"),
+])
+def test_a_bad_node_of_a_host_is_a_one_line_start_up_error(ros_env, tmp_path, host, node, params, text):
+    from ilc_nodes.graph import node_command
+
+    file = tmp_path / "fleet.yaml"
+    file.write_text(yaml.safe_dump({f"/fleet/c001/{node}": {"ros__parameters": params}}))
+    p = subprocess.run(node_command(host) + ["/fleet/c000", "/fleet/c001", "--ros-args", "--params-file", str(file)],
+                       env=ros_env, capture_output=True, text=True, timeout=90)
+    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+    assert p.stderr.strip().splitlines()[-1].startswith(f"{host}: /fleet/c001: ") and text in p.stderr, p.stderr

@@ -32,8 +32,8 @@ import sys
 import threading
 
 import rclpy
-from ilc_topics.parameters import init_or_exit
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from ilc_topics.node_main import run_node
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 
@@ -120,65 +120,68 @@ def build(make, namespaces: list[str]) -> list:
     return nodes
 
 
+class Host:
+    """The nodes of one host process and their executor; run_node's node (destroy_node destroys them all)."""
+
+    def __init__(self, executor, nodes: list, workers: list | None = None):
+        self.executor, self.nodes, self.workers = executor, nodes, workers or []
+        for node in nodes:
+            executor.add_node(node)
+
+    def destroy_node(self) -> None:
+        for node in self.nodes:
+            node.destroy_node()
+
+
+def _options(program: str, args) -> argparse.Namespace:
+    return parse(program, rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:])
+
+
 def host_learners(args=None) -> int:
     """Run the learner nodes of the given namespaces in one process until stopped; the exit status."""
     program = "learners"
-    init_or_exit(program, args)
-    opts = parse(program, rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:])
-    nodes = []
-    try:
-        nodes = build(learner_in, opts.namespaces)
+
+    def make() -> Host:
+        opts = _options(program, args)
         executor = executor_for(opts.executor, opts.threads)
-        nodes[0].get_logger().info(f"learner host: {len(nodes)} learners ({opts.namespaces[0]} .. "
-                                   f"{opts.namespaces[-1]}), {opts.executor} executor"
-                                   + ("" if opts.log_trials else "; warnings and errors only from now on"))
-        for node in nodes:
-            executor.add_node(node)
-            if not opts.log_trials:
+        host = Host(executor, build(learner_in, opts.namespaces))
+        host.nodes[0].get_logger().info(f"learner host: {len(host.nodes)} learners ({opts.namespaces[0]} .. "
+                                        f"{opts.namespaces[-1]}), {opts.executor} executor"
+                                        + ("" if opts.log_trials else "; warnings and errors only from now on"))
+        if not opts.log_trials:
+            for node in host.nodes:
                 node.get_logger().set_level(LoggingSeverity.WARN)
-        executor.spin()
-        return 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    except ValueError as exc:
-        print(f"{program}: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        for node in nodes:
+        return host
+
+    def finish(host: Host) -> None:
+        for node in host.nodes:
             node.flush_state()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+
+    return run_node(program, make, lambda host: host.executor.spin(), finish=finish, args=args)
 
 
 def host_plants(args=None) -> int:
     """Run the plant nodes of the given namespaces, each with its trial thread, in one process."""
     program = "plants"
-    init_or_exit(program, args)
-    opts = parse(program, rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:])
-    nodes, workers = [], []
-    try:
-        nodes = build(plant_in, opts.namespaces)
+
+    def make() -> Host:
+        opts = _options(program, args)
         executor = executor_for(opts.executor, opts.threads)
-        for node in nodes:
-            executor.add_node(node)
-            workers.append(threading.Thread(target=node.loop, name=f"trials {node.get_namespace()}", daemon=True))
-            workers[-1].start()
-        return spin_plants(executor, nodes)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    except ValueError as exc:
-        print(f"{program}: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        for node in nodes:
-            node.stop()
+        nodes = build(plant_in, opts.namespaces)
+        workers = [threading.Thread(target=node.loop, name=f"trials {node.get_namespace()}", daemon=True)
+                   for node in nodes]
+        host = Host(executor, nodes, workers)
         for worker in workers:
+            worker.start()
+        return host
+
+    def finish(host: Host) -> None:
+        for node in host.nodes:
+            node.stop()
+        for worker in host.workers:
             worker.join(5.0)
-        for node in nodes:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+
+    return run_node(program, make, lambda host: spin_plants(host.executor, host.nodes), finish=finish, args=args)
 
 
 def spin_plants(executor, nodes: list) -> int:

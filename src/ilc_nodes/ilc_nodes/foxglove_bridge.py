@@ -9,9 +9,10 @@ Subscribes to ``NS/learning_status`` and ``NS/trial`` (rclpy) and serves three J
   viewer that connects late sees the whole curve in one message;
 - ``NS/trial``: the latest trial's time axis k*T [s], reference, output, error e = r - y and input.
 
-The latest trial and curve are sent again when a client subscribes and has not had them live. A Trial that cannot be shown
-(unequal array lengths, non-finite samples, a bad sample time, more than ``max_samples`` samples) is
-logged and reported to the viewers as a warning; the last good trial stays on the channel.
+The latest trial and curve are sent again when a client subscribes and has not had them live (Resends).
+A Trial that cannot be shown (unequal array lengths, non-finite samples, a bad sample time, more than
+``max_samples`` samples) is logged and reported to the viewers as a warning; the last good trial stays on
+the channel.
 
 Parameters (SPECS; ilc_topics.parameters): namespace, host (default 127.0.0.1: this machine only),
 port (0 = any free port), history, max_samples. All are read-only at run time.

@@ -336,3 +336,47 @@ def test_polytope_without_robust_stability_is_infeasible(theorem):
     with pytest.raises(SolveError, match=f"{theorem} SDP infeasible") as err:
         synth(vertices)
     assert "infeasible" in err.value.status
+
+
+def test_theorem2_conic_data_is_the_lmi_of_eq21_as_cvxpy_builds_it():
+    """lmi_pdlf assembles (21)-(22) in SCS's layout directly: at random points its slack s = b - A x is, block by
+    block, sym(M_i) - EPS I of the cvxpy formulation of (21) (the one solved before issue 15) and W - Ct P2_i Ct^T."""
+    import cvxpy as cp
+
+    from ilc_core.pulse.lmi_pdlf import Layout, _conic_data, lmi_matrices
+    from ilc_core.pulse.sdp import EPS, psd
+
+    rng = np.random.default_rng(3)
+    n, V = 3, 3
+    Br, Ct = rng.standard_normal(n), rng.standard_normal(n)
+    vertices = [(rng.standard_normal((n, n)), rng.standard_normal(n), Br, Ct) for _ in range(V)]
+    layout = Layout.of(n, V)
+    A, b, c = _conic_data(vertices, layout)
+    assert A.shape == (V + V * (4 * n + 1) * (4 * n + 2) // 2, layout.size) and c[layout.W] == 1.0
+    N, tri = 4 * n + 1, (4 * n + 1) * (4 * n + 2) // 2
+    rows, cols = np.array([(i, j) for j in range(N) for i in range(j, N)]).T  # SCS svec: lower triangle by columns
+    for _ in range(3):
+        x = rng.standard_normal(layout.size)
+        s, val = b - A @ x, layout.values(x)
+        names = ("L11", "L12", "L22", "L13", "L31", "L32", "L33", "Z11", "Z12", "Z21", "Z22")
+        var = {name: cp.Variable(val[name].shape) for name in names}
+        for name in names:
+            var[name].value = val[name]
+        S5 = cp.bmat([[var["L11"] + var["L11"].T, var["L11"].T + var["L12"]],
+                      [var["L11"] + var["L12"].T, var["L22"] + var["L22"].T]])
+        S7 = cp.bmat([[var["L31"] + var["L13"].T, var["L32"] + var["L13"].T]])
+        for v, ((At, Bs, _, _), Pv, Mv) in enumerate(zip(vertices, val["P"], lmi_matrices(vertices, val))):
+            Bs_, Br_ = Bs.reshape(-1, 1), Br.reshape(-1, 1)
+            P = cp.Variable((2 * n, 2 * n), symmetric=True)
+            P.value = Pv
+            S4 = -cp.bmat([[var["Z11"].T, var["Z21"].T @ Bs_.T + var["L12"] @ At.T + var["L13"] @ Br_.T],
+                           [var["Z11"].T, var["Z21"].T @ Bs_.T + var["L22"] @ At.T + var["L13"] @ Br_.T]])
+            S6 = -cp.bmat([[var["Z12"].T, var["Z22"] @ Bs_.T + var["L32"] @ At.T + var["L33"] @ Br_.T]])
+            lmi = psd(cp.bmat([[P, S4.T, S6.T], [S4, S5 - P, S7.T], [S6, S7, 2 * var["L33"] - 1]]))
+            reference = lmi.args[0].value  # sym(M_i) - EPS I
+            block = s[V + v * tri:V + (v + 1) * tri] / np.where(rows == cols, 1.0, np.sqrt(2.0))
+            M = np.zeros((N, N))
+            M[rows, cols] = M[cols, rows] = block
+            np.testing.assert_allclose(M, reference, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(Mv - EPS * np.eye(N), reference, rtol=0, atol=1e-12)
+            assert s[v] == pytest.approx(val["W"] - Ct @ Pv[n:, n:] @ Ct, abs=1e-12)

@@ -32,7 +32,7 @@ import scipy.sparse as sp
 from scipy.linalg import solve_discrete_lyapunov
 
 from ilc_core.pulse.h2 import spectral_radius
-from ilc_core.pulse.sdp import SolveError, solve_conic
+from ilc_core.pulse.sdp import SolveError, solve_conic, svec_position
 
 LMI_MARGIN = 1e-12   # smallest eigenvalue of each M_i relative to its norm: ~100x the rounding of eigvalsh at n = 49
 EPS = (1e-7, 1e-5)   # M_i >= eps I imposed in whitened units; the second eps if the first point does not verify
@@ -173,8 +173,7 @@ def _conic_data(A, B, C, eps: float):
             (np.array([2 * n]), np.array([2 * n]), np.array([Ld0]), np.array([2.0])),  # Ld + Ld'
         ]
         a, b_, var, coef = (np.concatenate(part) for part in zip(*ent))
-        svec = b_ * N - b_ * (b_ - 1) // 2 + a - b_
-        weight = np.where(a == b_, 1.0, np.sqrt(2.0))
+        svec, weight = svec_position(a, b_, N)
         rows.append(V + v * N * (N + 1) // 2 + svec)
         cols.append(var)
         vals.append(-weight * coef)                                            # s = b - A x
@@ -187,7 +186,7 @@ def _conic_data(A, B, C, eps: float):
     b_lmi = np.zeros(A_lmi.shape[0])
     const = np.full(N, -eps)
     const[-1] -= 1.0                                                           # the -1 of Ld + Ld' - 1
-    diag = np.arange(N) * N - np.arange(N) * (np.arange(N) - 1) // 2
+    diag, _ = svec_position(np.arange(N), np.arange(N), N)
     for v in range(V):
         b_lmi[V + v * N * (N + 1) // 2 + diag] = const
     c_lmi = np.zeros(m)

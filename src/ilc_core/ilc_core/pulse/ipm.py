@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.linalg.blas as blas
 import scipy.sparse as sp
 from threadpoolctl import threadpool_limits
 
@@ -76,10 +77,12 @@ class _PSDBlock:
         off = a != b                              # entries of B_j = mat(column j of A_k), both triangles
         r, c, j, x = (np.concatenate([a, b[off]]), np.concatenate([b, a[off]]),
                       np.concatenate([coo.col, coo.col[off]]), np.concatenate([x, x[off]]))
-        self.Bt = np.zeros((n, n, m_k))           # Bt[r, c, j] = B_j[r, c]
-        self.Bt[r, c, j] = x
+        # the non-zero rows of the B_j: pair t = (row r, variable j) with R[t] = B_j[r, :] (B_j's are very sparse)
+        pairs, t = np.unique(j * n + r, return_inverse=True)
+        self._pair_j, self._pair_r = np.divmod(pairs, n)
+        self.R = sp.csr_matrix((x, (t, c)), shape=(pairs.size, n))
         self.B_flat = sp.csr_matrix((x, (j, r * n + c)), shape=(m_k, n * n))   # row j: B_j flattened
-        self._Yt, self._Ct = np.empty((n, n, m_k)), np.empty((n, n * m_k))
+        self._Yt, self._Ct = np.zeros((n, n, m_k)), np.empty((n, n * m_k))     # Yt stays 0 off the pairs
 
     def mat(self, v: np.ndarray) -> np.ndarray:
         M = np.empty((self.n, self.n))
@@ -90,10 +93,10 @@ class _PSDBlock:
         return (M[self.i, self.j] + M[self.j, self.i]) * (self.w / 2)
 
     def schur(self, W: np.ndarray) -> np.ndarray:
-        """The block's Schur matrix [<B_i, W B_j W>] over its variables (self.cols). Layouts are chosen so
-        that both products are plain GEMMs into fixed buffers: Yt[r, b, j] = (B_j W)[r, b], then
+        """The block's Schur matrix [<B_i, W B_j W>] over its variables (self.cols). Yt[r, b, j] = (B_j W)[r, b]
+        from the non-zero rows of the B_j only (R W, scattered into the fixed buffer), then one GEMM
         Ct[a, (b, j)] = (W B_j W)[a, b]."""
-        np.matmul(W.T, self.Bt, out=self._Yt)
+        self._Yt[self._pair_r, :, self._pair_j] = self.R @ W
         np.matmul(W, self._Yt.reshape(self.n, -1), out=self._Ct)
         return self.B_flat @ self._Ct.reshape(self.n * self.n, -1)
 
@@ -157,7 +160,8 @@ class _SchurSystem:
             D, B = DB
             L = sla.cholesky(D + np.diag(regularisation * np.diag(D)), lower=True, check_finite=False)
             F = sla.solve_triangular(L, B, lower=True, check_finite=False)
-            return L, F, F.T @ F
+            FtF = blas.dsyrk(1.0, F, trans=1, lower=1) if F.size else np.zeros((F.shape[1],) * 2)
+            return L, F, FtF  # F' F: its lower triangle, all that the Cholesky of S reads
 
         parts = list(self._map(eliminate, zip(self.D, self.B)))
         self.L, self.F = [p[0] for p in parts], [p[1] for p in parts]

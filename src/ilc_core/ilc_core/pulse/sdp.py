@@ -1,7 +1,8 @@
 """Shared SDP plumbing: solve with the package's interior-point method (ipm.py) where the problem is
 an LMI problem, else or on its failure with Clarabel (SCS as last fallback); report status and time.
-solve() takes a cvxpy problem (the synthesis LMIs); solve_conic() data already in SCS's layout (the analysis
-LMIs of analysis.py, assembled without cvxpy), with the same chain except the SCS step.
+solve() takes a cvxpy problem (Lemma 1 and Theorem 1); solve_conic() data already in SCS's layout (Theorem 2,
+lmi_pdlf.py, and the analysis LMIs of analysis.py, assembled without cvxpy), with the same chain except the
+SCS step.
 
 Strict LMIs M > 0 are imposed as M >= eps I in scaled design units (extraction A9). A synthesis point is a
 bound only if its LMIs hold strictly at the solver's point (lmi_margin > 0 with a margin, design.py); the
@@ -34,6 +35,10 @@ CLARABEL_OPTIONS = {"direct_solve_method": "faer", "tol_gap_abs": 1e-6, "tol_gap
 # (~1e-2), with feasibility still 1e-5; the status says so, and its point is a bound only if strictly feasible.
 CLARABEL_RELAXED = {"direct_solve_method": "faer", "tol_gap_abs": 1e-3, "tol_gap_rel": 1e-3, "tol_feas": 1e-5}
 SCS_OPTIONS = {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iters": 10_000}
+# Clarabel's statuses in cvxpy's words (as solve() reports them)
+CLARABEL_STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate", "PrimalInfeasible": "infeasible",
+                   "AlmostPrimalInfeasible": "infeasible_inaccurate", "DualInfeasible": "unbounded",
+                   "AlmostDualInfeasible": "unbounded_inaccurate"}
 
 
 @dataclass
@@ -68,17 +73,26 @@ def psd(M, eps: float = EPS):
     return sym(M) >> eps * np.eye(M.shape[0])
 
 
+def matrix_margin(M: np.ndarray) -> float:
+    """lambda_min(M) / max(1, ||M||_2) of a symmetric M: > 0 means M > 0, relative to its size."""
+    return float(np.linalg.eigvalsh(M)[0]) / max(1.0, float(np.linalg.norm(M, 2)))
+
+
 def lmi_margin(constraints) -> float:
-    """Smallest eigenvalue of the LMIs among ``constraints`` at the solver's point, relative to their size:
-    min over PSD constraints of lambda_min(M) / max(1, ||M||_2), M the matrix of psd() (its EPS I added back).
-    > 0 means strictly satisfied; a solver's point may violate the LMIs it reports as solved."""
+    """Smallest matrix_margin of the LMIs among ``constraints`` at the solver's point, M the matrix of psd()
+    (its EPS I added back); a solver's point may violate the LMIs it reports as solved."""
     worst = np.inf
     for c in constraints:
         if isinstance(c, cp.constraints.PSD):
             M = c.args[0].value
-            M = (M + M.T) / 2 + EPS * np.eye(M.shape[0])
-            worst = min(worst, float(np.linalg.eigvalsh(M)[0]) / max(1.0, float(np.linalg.norm(M, 2))))
+            worst = min(worst, matrix_margin((M + M.T) / 2 + EPS * np.eye(M.shape[0])))
     return worst
+
+
+def svec_position(row: np.ndarray, col: np.ndarray, n: int):
+    """Index of entry (row, col), row >= col, in SCS's svec of an n x n symmetric matrix (lower triangle by
+    columns), and its weight (1 on the diagonal, sqrt 2 off it)."""
+    return col * n - col * (col - 1) // 2 + row - col, np.where(row == col, 1.0, np.sqrt(2.0))
 
 
 def solve(problem: cp.Problem, what: str) -> tuple[str, str, float]:
@@ -128,11 +142,11 @@ def solve_conic(A, b: np.ndarray, c: np.ndarray, nonneg: int, psd: list[int], wh
             setattr(settings, key, value)
         solution = clarabel.DefaultSolver(sp.csc_matrix((c.size, c.size)), np.asarray(c, dtype=float), A_c, b_c,
                                           cones, settings).solve()
-        status = str(solution.status)
-        if status in ("Solved", "AlmostSolved"):
-            return (np.asarray(solution.x), ("optimal" if status == "Solved" else "optimal_inaccurate") + note,
-                    "CLARABEL", time.perf_counter() - t0)
-    raise SolveError(f"{what} SDP failed (status {status!r} with CLARABEL; {result.status} with IPM)", status)
+        status = CLARABEL_STATUS.get(str(solution.status), str(solution.status))
+        if status in ACCEPTED:
+            return np.asarray(solution.x), status + note, "CLARABEL", time.perf_counter() - t0
+    kind = "infeasible" if "infeasible" in status else "failed"
+    raise SolveError(f"{what} SDP {kind} (status {status!r} with CLARABEL; {result.status} with IPM)", status)
 
 
 def _upper_rows(offset: int, psd: list[int]) -> list[np.ndarray]:

@@ -42,7 +42,7 @@ import tempfile
 import time
 
 import numpy as np
-from ilc_topics.qos import TRIAL_QOS
+from ilc_topics.qos import TRIAL_QOS, AckWindow
 
 from ilc_nodes.graph import free_domain_id
 
@@ -145,8 +145,6 @@ def bag_writer(data: list[bytes], directory: pathlib.Path, compression: str) -> 
 
 def publish_all(monitor, topic: str, data: list[bytes], window: int) -> float:
     """Publish ``data`` as a plant does: through an AckWindow of ``window`` unacknowledged messages."""
-    from ilc_topics.qos import TRIAL_QOS, AckWindow
-
     from ilc_msgs.msg import Trial
 
     pub = monitor.publisher(topic, Trial, TRIAL_QOS)
@@ -160,8 +158,6 @@ def publish_all(monitor, topic: str, data: list[bytes], window: int) -> float:
 
 
 def wait_matched(monitor, topic: str) -> None:
-    from ilc_topics.qos import TRIAL_QOS
-
     from ilc_msgs.msg import Trial
 
     pub = monitor.publisher(topic, Trial, TRIAL_QOS)

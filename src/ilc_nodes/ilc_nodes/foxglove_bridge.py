@@ -208,7 +208,8 @@ class Resends:
     thread, messages on the node's).
 
     A subscription remembers how many messages its channel had counted; at the next check the latest
-    message is sent again only if none was counted since, i.e. none can have reached the subscriber live.
+    message is sent again only if none was counted since, i.e. none can have reached the subscriber live
+    (counts only grow, so the last subscription's count decides for all of them).
     A message is counted before it is logged, so one logged just before a subscription is never missed (at
     worst a subscriber gets it twice). The WebSocket server is one sink: a resend reaches every subscriber
     of the channel.
@@ -217,7 +218,7 @@ class Resends:
     def __init__(self):
         self.lock = threading.Lock()
         self.counted: collections.Counter[str] = collections.Counter()
-        self.waiting: dict[str, set[int]] = collections.defaultdict(set)
+        self.waiting: dict[str, int] = {}  # topic -> its count at the last subscription since the last check
 
     def log(self, channel, message: bytes, log_time: int) -> None:
         self.counted[channel.topic()] += 1
@@ -225,12 +226,12 @@ class Resends:
 
     def subscribed(self, topic: str) -> None:
         with self.lock:
-            self.waiting[topic].add(self.counted[topic])
+            self.waiting[topic] = self.counted[topic]
 
     def due(self) -> set[str]:
         """The topics whose latest message a subscriber may not have had; forgets the subscriptions."""
         with self.lock:
-            topics = {topic for topic, counts in self.waiting.items() if self.counted[topic] in counts}
+            topics = {topic for topic, count in self.waiting.items() if self.counted[topic] == count}
             self.waiting.clear()
         return topics
 

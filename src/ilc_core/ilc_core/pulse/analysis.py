@@ -32,7 +32,7 @@ import scipy.sparse as sp
 from scipy.linalg import solve_discrete_lyapunov
 
 from ilc_core.pulse.h2 import spectral_radius
-from ilc_core.pulse.sdp import SolveError, solve_conic, svec_position
+from ilc_core.pulse.sdp import SolveError, lmi_constants, solve_conic, svec_position
 
 LMI_MARGIN = 1e-12   # smallest eigenvalue of each M_i relative to its norm: ~100x the rounding of eigvalsh at n = 49
 EPS = (1e-7, 1e-5)   # M_i >= eps I imposed in whitened units; the second eps if the first point does not verify
@@ -183,12 +183,7 @@ def _conic_data(A, B, C, eps: float):
         vals.append(np.concatenate([[-1.0], p_scale]))                          # s = W - C P_i C'
     rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     A_lmi = sp.csr_matrix((vals, (rows, cols)), shape=(V + V * N * (N + 1) // 2, m))   # duplicates summed
-    b_lmi = np.zeros(A_lmi.shape[0])
-    const = np.full(N, -eps)
-    const[-1] -= 1.0                                                           # the -1 of Ld + Ld' - 1
-    diag, _ = svec_position(np.arange(N), np.arange(N), N)
-    for v in range(V):
-        b_lmi[V + v * N * (N + 1) // 2 + diag] = const
+    b_lmi = lmi_constants(V, N, eps)                                          # -eps I, the -1 of Ld + Ld' - 1
     c_lmi = np.zeros(m)
     c_lmi[0] = 1.0
     return A_lmi, b_lmi, c_lmi

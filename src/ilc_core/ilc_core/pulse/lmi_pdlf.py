@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ilc_core.pulse.sdp import EPS, FilterSolution, matrix_margin, solve_conic, svec_position
+from ilc_core.pulse.sdp import EPS, FilterSolution, lmi_constants, matrix_margin, solve_conic, svec_position
 
 
 @dataclass(frozen=True)
@@ -57,8 +57,8 @@ class Layout:
             return np.arange(start, count[0]).reshape(rows, cols)
 
         P = []
+        lo_i, lo_j = np.tril_indices(2 * n)
         for _ in range(vertices):
-            lo_i, lo_j = np.tril_indices(2 * n)
             idx = np.empty((2 * n, 2 * n), dtype=int)
             idx[lo_i, lo_j] = idx[lo_j, lo_i] = count[0] + np.arange(lo_i.size)
             count[0] += lo_i.size
@@ -94,11 +94,10 @@ class _Entries:
         return tuple(np.concatenate(p) for p in zip(*self.parts))
 
 
-def _conic_data(vertices: list, layout: Layout):
+def _conic_data(vertices: list, lay: Layout):
     """min W s.t. W - Ct P2_i Ct^T >= 0 (V rows) and sym(M_i(x)) - EPS I in S^(4n+1)_+ (eq. 21) as s = b - A x."""
     n = vertices[0][0].shape[0]
     N, V = 4 * n + 1, len(vertices)
-    lay = layout
     rows, cols, vals = [], [], []
     Ct = vertices[0][3].reshape(1, -1)
     for v, (At, Bs, Br, _) in enumerate(vertices):
@@ -138,15 +137,10 @@ def _conic_data(vertices: list, layout: Layout):
         cols.append(np.concatenate([[lay.W], p2.ravel()]))
         vals.append(np.concatenate([[-1.0], np.outer(Ct, Ct).ravel()]))  # s = W - Ct P2_i Ct^T
     rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
-    A = sp.csr_matrix((vals, (rows, cols)), shape=(V + V * N * (N + 1) // 2, layout.size))  # duplicates summed
-    b = np.zeros(A.shape[0])
-    diag, _ = svec_position(np.arange(N), np.arange(N), N)
-    const = np.full(N, -EPS)
-    const[-1] -= 1.0                                       # the -1 of 2 L33 - 1
-    for v in range(V):
-        b[V + v * N * (N + 1) // 2 + diag] = const
-    c = np.zeros(layout.size)
-    c[layout.W] = 1.0
+    A = sp.csr_matrix((vals, (rows, cols)), shape=(V + V * N * (N + 1) // 2, lay.size))  # duplicates summed
+    b = lmi_constants(V, N, EPS)                           # -EPS I, the -1 of 2 L33 - 1
+    c = np.zeros(lay.size)
+    c[lay.W] = 1.0
     return A, b, c
 
 

@@ -95,6 +95,18 @@ def svec_position(row: np.ndarray, col: np.ndarray, n: int):
     return col * n - col * (col - 1) // 2 + row - col, np.where(row == col, 1.0, np.sqrt(2.0))
 
 
+def lmi_constants(V: int, N: int, eps: float) -> np.ndarray:
+    """b of V linear rows (0) followed by V PSD blocks of order N, each M_i - eps I whose constant part is -1 in
+    its last diagonal entry (the -1 of 2 Ld - 1 in analysis.py, of 2 L33 - 1 in lmi_pdlf.py), SCS layout."""
+    b = np.zeros(V + V * N * (N + 1) // 2)
+    diag, _ = svec_position(np.arange(N), np.arange(N), N)
+    const = np.full(N, -eps)
+    const[-1] -= 1.0
+    for v in range(V):
+        b[V + v * N * (N + 1) // 2 + diag] = const
+    return b
+
+
 def solve(problem: cp.Problem, what: str) -> tuple[str, str, float]:
     """Solve with ipm.py, then Clarabel, Clarabel at a 1e-3 gap, then SCS; return (status, solver, seconds).
 

@@ -10,6 +10,10 @@ A stalled logger (SIGSTOP for 1.5 s, a process starved of CPU) reproduces the lo
 plant's keep-last-10 writer ran on and the logger got back only the last 10 trials (before the fix:
 trials 0, 40 .. 49, the "9 of 50" of the report). Now the plant's Trial writer never overwrites a
 sample a reader has not acknowledged (ilc_topics.qos.AckWindow), waiting at most feedforward_timeout.
+The stall also overflows the transport's buffers: what the learner's LearningStatus writer (small samples,
+no heartbeat with its data) sent meanwhile comes again only with its next heartbeat, 3 s later, and the
+logger's reader holds the later statuses until then. Stopped 1 s after the stall, the logger had recorded
+0 (CI) or 2 (4 CPU burners, 1 run in 9) of the 50; now its stop waits for the answers (ilc_nodes.answers).
 
 A logger on a slow disk (20 ms a write, injected into its BagWriter) falls behind while the middleware
 goes on receiving: a keep-last-100 subscription acknowledged and then replaced unread samples, and the
@@ -135,7 +139,7 @@ def logged_indices(bag) -> dict[str, list[int]]:
 def check_complete(bag, tmp_path) -> None:
     got = logged_indices(bag)
     assert sorted(got["Trial"]) == list(range(TRIALS)), (got["Trial"], logs(tmp_path))
-    assert sorted(got["LearningStatus"]) == list(range(TRIALS)), got["LearningStatus"]
+    assert sorted(got["LearningStatus"]) == list(range(TRIALS)), (got["LearningStatus"], logs(tmp_path))
     # Feedforward 0 is the learner's initial input, k + 1 its answer to trial k.
     assert sorted(got["Feedforward"]) == list(range(TRIALS + 1)), (got["Feedforward"], logs(tmp_path))
     assert " lost 0, not written 0" in log_text(tmp_path, "logger"), log_text(tmp_path, "logger")
@@ -169,7 +173,7 @@ def test_a_stalled_logger_loses_no_trial(procs, ros_env, tmp_path, reference_fil
     # Before the fix the plant ran on and the logger got back trial 0 and the last 10 (40 .. 49) only.
     got = stalled_run(procs, ros_env, tmp_path, reference_file)
     assert sorted(got["Trial"]) == list(range(TRIALS)), (got["Trial"], logs(tmp_path))
-    assert sorted(got["LearningStatus"]) == list(range(TRIALS)), got["LearningStatus"]
+    assert sorted(got["LearningStatus"]) == list(range(TRIALS)), (got["LearningStatus"], logs(tmp_path))
 
 
 def test_a_stalled_logger_loses_no_feedforward(procs, ros_env, tmp_path, reference_file):
@@ -222,4 +226,4 @@ def test_logger_matched_late_through_a_discovery_server_still_gets_every_trial(p
             procs.stop(server, signal.SIGINT)
     got = logged_indices(bag)
     assert sorted(got["Trial"]) == list(range(TRIALS)), (got["Trial"], logs(tmp_path))
-    assert sorted(got["LearningStatus"]) == list(range(TRIALS)), got["LearningStatus"]
+    assert sorted(got["LearningStatus"]) == list(range(TRIALS)), (got["LearningStatus"], logs(tmp_path))

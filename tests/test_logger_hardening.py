@@ -149,6 +149,7 @@ def run_node(node: str, params: dict, env) -> subprocess.CompletedProcess:
     ("trial_logger", {"chunk_size": 0}, "parameter chunk_size: 0 is out of range (> 0)"),
     ("trial_logger", {"queue_size": -5}, "parameter queue_size: -5 is out of range (> 0)"),
     ("trial_logger", {"queue_bytes": 0}, "parameter queue_bytes: 0 is out of range (> 0)"),
+    ("trial_logger", {"answer_timeout": -1.0}, "parameter answer_timeout: -1.0 is out of range (>= 0)"),
     ("trial_logger", {"compression": "gzip"}, "parameter compression: 'gzip' is not one of 'zstd', 'lz4', 'none'"),
     ("trial_logger", {"chunk_size": "big"}, "parameter chunk_size: expected an integer, got str 'big'"),
     ("trial_logger", {"flush_perod": 1.0}, "unknown parameter flush_perod for node trial_logger"),

@@ -1,4 +1,5 @@
-"""Minimal ROS 2 peers for the interface round-trip test (tests/test_ros_interfaces.py).
+"""Minimal ROS 2 peers for the interface round-trip test (tests/test_ros_interfaces.py) and the trial
+logger's stop (tests/test_logger_answers.py).
 
 Run as separate processes: `python peers.py MODE ...`. They exercise the built ilc_msgs over
 real rclpy + Fast DDS; they are test fixtures, not part of the node suite.
@@ -10,6 +11,9 @@ modes:
                       JSON line per Feedforward received, exits after K answers
   pulse-server        serves `design_pulse` with a placeholder answer (waveform = 2*reference)
   pulse-client N      calls `design_pulse` once with an N-sample reference, prints the response
+  late-status         publishes Trial 0 on `trial` once `trial` and `learning_status` have a subscriber
+                      each (with the suite's QoS), prints "trial 0 published", and publishes its
+                      LearningStatus 0 when a line arrives on stdin
 """
 
 import json
@@ -20,7 +24,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from ilc_msgs.msg import Feedforward, Trial
+from ilc_msgs.msg import Feedforward, LearningStatus, Trial
 from ilc_msgs.srv import DesignPulse
 
 TRIAL_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -61,6 +65,26 @@ def asker(k: int, n: int):
                           "input": list(ff.input)}), flush=True)
 
 
+def late_status():
+    from ilc_topics import qos
+
+    node = Node("late_status")
+    trials = node.create_publisher(Trial, "trial", qos.TRIAL_QOS)
+    statuses = node.create_publisher(LearningStatus, "learning_status", qos.STATUS_WRITER_QOS)
+    deadline = time.monotonic() + 30
+    while min(trials.get_subscription_count(), statuses.get_subscription_count()) == 0:
+        if time.monotonic() > deadline:
+            raise SystemExit("no subscriber on trial and learning_status")
+        rclpy.spin_once(node, timeout_sec=0.05)
+    trials.publish(Trial(plant="peer", trial=0, sample_time=1e-3, feedforward_trial=-1, reference=[1.0],
+                         input=[0.0], output=[0.5]))
+    print("trial 0 published", flush=True)
+    sys.stdin.readline()
+    statuses.publish(LearningStatus(plant="peer", trial=0, law="peer"))
+    print("status 0 published", flush=True)
+    rclpy.spin(node)
+
+
 def pulse_server():
     node = Node("pulse_peer")
 
@@ -91,10 +115,14 @@ def pulse_client(n: int):
 
 
 if __name__ == "__main__":
+    from rclpy.utilities import remove_ros_args
+
     rclpy.init()
-    mode, args = sys.argv[1], [int(a) for a in sys.argv[2:]]
+    argv = remove_ros_args(sys.argv)
+    mode, args = argv[1], [int(a) for a in argv[2:]]
     try:
-        {"answerer": answerer, "asker": asker, "pulse-server": pulse_server, "pulse-client": pulse_client}[mode](*args)
+        {"answerer": answerer, "asker": asker, "pulse-server": pulse_server, "pulse-client": pulse_client,
+         "late-status": late_status}[mode](*args)
     except KeyboardInterrupt:
         pass
     finally:

@@ -8,8 +8,10 @@ queues the bytes; a writer thread writes them (ilc_nodes.bag). The queue is boun
 logger says so; the samples arriving meanwhile stay in the middleware (keep-all subscriptions,
 see subscription_qos), none is dropped. Lost samples reported by the middleware are counted
 and logged. A chunk is closed at least every ``flush_period`` s. SIGINT/SIGTERM first take every
-sample the middleware received before the request (a second request cuts this short), then drain
-the queue and finalise the bag (summary, footer, metadata.yaml).
+sample the middleware received before the request (a second request cuts this short), wait (at most
+``answer_timeout`` s) for the Feedforward and LearningStatus answering each recorded Trial while their
+publishers are matched (ilc_nodes.answers: samples lost in the transport come again only with the
+publisher's next heartbeat), then drain the queue and finalise the bag (summary, footer, metadata.yaml).
 
 A write error (e.g. the disk is full) is logged at ERROR with the bag's path and the count of
 lost messages; the bag is cut back to its last consistent chunk (ilc_nodes.bag), the callback
@@ -35,9 +37,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from ilc_nodes.answers import ANSWER_OFFSET, FEEDFORWARD, STATUS, TRIAL, Answers, namespace_of
 from ilc_nodes.bag import COMPRESSION, BagWriteError, BagWriter, qos_yaml
 
-TYPES = ("ilc_msgs/msg/Trial", "ilc_msgs/msg/Feedforward", "ilc_msgs/msg/LearningStatus")
+TYPES = (TRIAL, FEEDFORWARD, STATUS)
 SPECS = [
     Param("output", "", "bag directory (must not exist or be empty); '' = ilc_log_<UTC time>"),
     Param("topics", [""], "topics to record; [''] = every Trial / Feedforward / LearningStatus topic discovered"),
@@ -47,6 +50,8 @@ SPECS = [
     Param("queue_size", 256, "write queue", unit="messages", above=0),
     Param("queue_bytes", 256 << 20, "write queue", unit="bytes", above=0),
     Param("discovery_period", 0.5, "topic discovery period", unit="s", above=0.0),
+    Param("answer_timeout", 5.0, "at a stop, longest wait for the Feedforward / LearningStatus answering each "
+          "recorded Trial (Fast DDS resends a lost sample with its next heartbeat: 3 s)", unit="s", minimum=0.0),
 ]
 
 
@@ -76,7 +81,10 @@ class TrialLoggerNode(Node):
         self.queue: queue.Queue = queue.Queue(maxsize=v["queue_size"])
         self._pending = 0  # bytes queued, bounded by queue_bytes
         self._pending_cond = threading.Condition()
+        self.answer_timeout = v["answer_timeout"]
         self.subs: dict[str, object] = {}
+        self.channels: dict[int, tuple[str, str]] = {}  # channel id -> (topic, msgtype)
+        self.answers = Answers()
         self.lost = 0  # reported by the middleware
         self.unwritten = 0  # received but not in the bag (write error)
         self.received = 0
@@ -113,6 +121,7 @@ class TrialLoggerNode(Node):
         depth = {"ilc_msgs/msg/Trial": 10, "ilc_msgs/msg/Feedforward": 1}.get(msgtype, 100)
         offered = qos_yaml("reliable", "transient_local", depth)
         cid = self.bag.add_topic(topic, msgtype, offered)
+        self.channels[cid] = (topic, msgtype)
         kw = {}
         try:
             from rclpy.event_handler import SubscriptionEventCallbacks
@@ -134,6 +143,7 @@ class TrialLoggerNode(Node):
     def _on_message(self, cid: int, data: bytes, info: dict) -> None:
         self.received += 1
         self.last_received_ns = info["received_timestamp"]  # when the middleware got it (this clock)
+        self.answers.record(*self.channels[cid], data)
         if self.failed.is_set() or not self._reserve(len(data)):
             self.unwritten += 1
             return
@@ -182,6 +192,12 @@ class TrialLoggerNode(Node):
         n = int(getattr(info, "total_count_change", 1) or 1)
         self.lost += n
         self.get_logger().error(f"{n} message(s) lost on {topic} (middleware report; {self.lost} in total)")
+
+    def owed(self) -> dict[tuple[str, str], list[int]]:
+        """The answers to recorded trials not recorded yet, on topics with a matched publisher."""
+        answering = {(namespace_of(topic), msgtype) for topic, msgtype in self.channels.values()
+                     if msgtype in ANSWER_OFFSET and self.subs[topic].get_publisher_count() > 0}
+        return self.answers.owed(answering)
 
     # --- writer thread --------------------------------------------------------------------
     def _write_loop(self) -> None:
@@ -260,11 +276,33 @@ def main(args=None):
         while not stop.is_set() and not node.failed.is_set():
             executor.spin_once(timeout_sec=0.1)
         if not node.failed.is_set():
-            drain(executor, node, time.time_ns(), again)
+            stop_ns = time.time_ns()
+            await_answers(executor, node, again)
+            drain(executor, node, stop_ns, again)
         return 1 if node.failed.is_set() else 0
 
     sys.exit(run_node("trial_logger", make, spin, finish=TrialLoggerNode.finish, args=args,
                       signal_handler_options=SignalHandlerOptions.NO))
+
+
+def await_answers(executor, node, again: threading.Event) -> None:
+    """Spin until every recorded trial's answers are recorded (TrialLoggerNode.owed), for at most the node's
+    answer_timeout [s], or until ``again`` is set; say what is missing if they do not all come."""
+    owed, start = node.owed(), time.monotonic()
+    if not owed or node.answer_timeout <= 0:
+        return
+    node.get_logger().info(f"stop: waiting up to {node.answer_timeout:g} s for {sum(map(len, owed.values()))} "
+                           "answer(s) to recorded trials (a lost sample comes again with its publisher's heartbeat)")
+    while owed and not again.is_set() and time.monotonic() - start < node.answer_timeout:
+        executor.spin_once(timeout_sec=0.05)
+        owed = node.owed()
+    waited = time.monotonic() - start
+    if owed:
+        missing = "; ".join(f"{len(k)} {msgtype.rsplit('/', 1)[1]} of {ns or '/'} (trial {k[0]} .. {k[-1]})"
+                            for (ns, msgtype), k in sorted(owed.items()))
+        node.get_logger().warning(f"stop: after {waited:.1f} s still not recorded: {missing}")
+    else:
+        node.get_logger().info(f"stop: every answer recorded after {waited:.1f} s")
 
 
 def drain(executor, node, stop_ns: int, again: threading.Event, quiet: float = 0.15) -> None:

@@ -53,13 +53,16 @@ def bench_graph(plant, law, trials, env, work, monitor, with_logger=True):
     status = monitor.subscribe(f"{ns}/learning_status", LearningStatus, STATUS_QOS)
     logger = start("trial_logger", "", {"output": str(work / "graph_bag")}, env, work / "graph_logger.log") \
         if with_logger else None
-    learner = start("learner", ns, {"model": plant, "law": law}, env, work / "graph_learner.log")
-    monitor.wait_for(lambda: status.get_publisher_count() > 0, 120, "learner")
-    plant_p = start("plant", ns, {"plant": plant, "n_trials": trials, "wait_for_subscribers": 3 if with_logger else 2,
-                                  "feedforward_timeout": 10.0}, env, work / "graph_plant.log")
-    monitor.wait_for(lambda: len(monitor.messages(f"{ns}/learning_status")) >= trials, 60 + trials, "all trials")
-    for p in (plant_p, learner, logger):
-        if p is not None:
+    nodes = [logger] if logger else []
+    try:
+        nodes.append(start("learner", ns, {"model": plant, "law": law}, env, work / "graph_learner.log"))
+        monitor.wait_for(lambda: status.get_publisher_count() > 0, 120, "learner")
+        nodes.append(start("plant", ns, {"plant": plant, "n_trials": trials,
+                                         "wait_for_subscribers": 3 if with_logger else 2, "feedforward_timeout": 10.0},
+                           env, work / "graph_plant.log"))
+        monitor.wait_for(lambda: len(monitor.messages(f"{ns}/learning_status")) >= trials, 60 + trials, "all trials")
+    finally:  # a failed run leaves no node behind: plant, learner, then the logger
+        for p in reversed(nodes):
             stop_process(p, timeout=30)
     statuses = monitor.messages(f"{ns}/learning_status")
     logged = None

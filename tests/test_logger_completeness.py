@@ -169,6 +169,14 @@ def stalled_run(procs, ros_env, tmp_path, reference_file) -> dict[str, list[int]
     return logged_indices(bag)
 
 
+# One rerun: in 1 of 24 stalled runs on Jazzy and 2 of 38 on Kilted under 4 CPU burners (never in CI so far) Fast DDS
+# did not repair one early Trial (120 kB) within the plant's 30 s acknowledgement wait: the repair came only once the
+# plant published again, too late when the Trial had left its history ("1 message(s) lost on /lag/trial"). Also with
+# UDP only (FASTDDS_BUILTIN_TRANSPORTS=UDPv4: 2 of 40). Without the AckWindow the logger got 11 of 50 every time.
+STALL_RERUN = pytest.mark.flaky(reruns=1)
+
+
+@STALL_RERUN
 def test_a_stalled_logger_loses_no_trial(procs, ros_env, tmp_path, reference_file):
     # Before the fix the plant ran on and the logger got back trial 0 and the last 10 (40 .. 49) only.
     got = stalled_run(procs, ros_env, tmp_path, reference_file)
@@ -176,6 +184,7 @@ def test_a_stalled_logger_loses_no_trial(procs, ros_env, tmp_path, reference_fil
     assert sorted(got["LearningStatus"]) == list(range(TRIALS)), (got["LearningStatus"], logs(tmp_path))
 
 
+@STALL_RERUN
 def test_a_stalled_logger_loses_no_feedforward(procs, ros_env, tmp_path, reference_file):
     got = stalled_run(procs, ros_env, tmp_path, reference_file)
     assert sorted(got["Feedforward"]) == list(range(TRIALS + 1)), got["Feedforward"]

@@ -17,7 +17,7 @@ import pytest
 from conftest import wait_for
 from rclpy.serialization import serialize_message
 
-from ilc_nodes.answers import FEEDFORWARD, STATUS, TRIAL, Answers, trial_index
+from ilc_nodes.answers import FEEDFORWARD, STATUS, TRIAL, WINDOW, Answers, trial_index
 from ilc_nodes.bag import read_bag
 from ilc_nodes.graph import node_command, ros_args
 
@@ -86,6 +86,26 @@ def test_answers_are_owed_per_namespace_and_a_late_logger_owes_nothing_for_histo
         late.record("/lag/trial", TRIAL, cdr("", "lag", k))
     for k in range(50):
         late.record("/lag/learning_status", STATUS, cdr("", "lag", k))
+    assert late.owed({("/lag", STATUS)}) == {}
+
+
+def test_a_long_run_keeps_the_newest_window_of_indices_and_owes_only_among_them():
+    answers = Answers()
+    trials = 3 * WINDOW
+    for k in range(trials):
+        answers.record("/lag/trial", TRIAL, cdr("", "lag", k))
+        if k not in (5, trials - 3):  # an old status and a recent one never come
+            answers.record("/lag/learning_status", STATUS, cdr("", "lag", k))
+    assert all(len(indices) < 2 * WINDOW for indices in answers.seen.values())  # bounded, however long the run
+    assert answers.owed({("/lag", STATUS)}) == {("/lag", STATUS): [trials - 3]}  # trial 5 is past the window
+    # a late logger: every status from trial 0 (a deep history), Trials from 1000 only; at 2 WINDOW statuses
+    # their set is cut back first, and the Trials it no longer answers are past the window too: nothing is owed
+    late = Answers()
+    for k in range(2 * WINDOW):
+        late.record("/lag/learning_status", STATUS, cdr("", "lag", k))
+        if k >= 1000:
+            late.record("/lag/trial", TRIAL, cdr("", "lag", k))
+    assert len(late.seen[("/lag", STATUS)]) == WINDOW and len(late.seen[("/lag", TRIAL)]) > WINDOW
     assert late.owed({("/lag", STATUS)}) == {}
 
 

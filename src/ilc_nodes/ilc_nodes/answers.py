@@ -18,6 +18,9 @@ import struct
 
 TRIAL, FEEDFORWARD, STATUS = "ilc_msgs/msg/Trial", "ilc_msgs/msg/Feedforward", "ilc_msgs/msg/LearningStatus"
 ANSWER_OFFSET = {FEEDFORWARD: 1, STATUS: 0}  # answer index - trial index
+# Trial indices remembered per topic: the newest WINDOW (an answer older than that has long come or never
+# will); a set is cut back to them when it reaches 2 WINDOW, so memory stays bounded on a run of any length.
+WINDOW = 10_000
 
 
 def trial_index(data: bytes) -> int:
@@ -44,7 +47,8 @@ def namespace_of(topic: str) -> str:
 
 
 class Answers:
-    """Trial indices recorded per namespace, and the answers to them not recorded yet."""
+    """Trial indices recorded per namespace (the newest WINDOW per topic), and the answers to them not recorded
+    yet."""
 
     def __init__(self):
         self.seen: dict[tuple[str, str], set[int]] = {}  # (namespace, msgtype) -> trial indices
@@ -54,7 +58,11 @@ class Answers:
             index = trial_index(data)
         except (ValueError, struct.error):  # malformed: nothing to wait for
             return
-        self.seen.setdefault((namespace_of(topic), msgtype), set()).add(index)
+        indices = self.seen.setdefault((namespace_of(topic), msgtype), set())
+        indices.add(index)
+        if len(indices) >= 2 * WINDOW:
+            newest = max(indices)
+            indices.difference_update([k for k in indices if k <= newest - WINDOW])
 
     def owed(self, answering: set[tuple[str, str]]) -> dict[tuple[str, str], list[int]]:
         """(namespace, msgtype) -> the indices of the answers not recorded, for each (namespace,
@@ -63,9 +71,11 @@ class Answers:
         for (ns, msgtype), indices in self.seen.items():
             if msgtype != TRIAL:
                 continue
+            oldest = max(indices) - WINDOW
+            recent = {k for k in indices if k > oldest}
             for answer, offset in ANSWER_OFFSET.items():
                 if (ns, answer) in answering:
-                    missing = sorted({k + offset for k in indices} - self.seen.get((ns, answer), set()))
+                    missing = sorted({k + offset for k in recent} - self.seen.get((ns, answer), set()))
                     if missing:
                         out[(ns, answer)] = missing
         return out

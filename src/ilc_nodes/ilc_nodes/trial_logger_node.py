@@ -118,7 +118,7 @@ class TrialLoggerNode(Node):
 
         cls = getattr(ilc_msgs.msg, msgtype.rsplit("/", 1)[1])
         qos = subscription_qos(msgtype)
-        depth = {"ilc_msgs/msg/Trial": 10, "ilc_msgs/msg/Feedforward": 1}.get(msgtype, 100)
+        depth = {TRIAL: 10, FEEDFORWARD: 1}.get(msgtype, 100)
         offered = qos_yaml("reliable", "transient_local", depth)
         cid = self.bag.add_topic(topic, msgtype, offered)
         self.channels[cid] = (topic, msgtype)

@@ -67,6 +67,9 @@ def test_murd_one_node_per_axis_adaptive_q_equals_offline(ros_env, tmp_path):
     assert {f"/murd/{a}/{k}" for a in "xyz" for k in ("trial", "feedforward", "learning_status")} <= topics
 
 
+SLOW_PULSE_LENGTH = 400  # samples: a fir design of ~2.5 s here (the default 48 takes 0.2 s, too short to overlap)
+
+
 def test_pulse_service_matches_offline_design_and_does_not_block(procs, monitor, tmp_path):
     """A real client's fir design equals the offline design_pulse; a bad request sent while the
     solve runs is answered first (reentrant group, multi-threaded executor)."""
@@ -81,7 +84,7 @@ def test_pulse_service_matches_offline_design_and_does_not_block(procs, monitor,
 
     def call(label, method):
         req = DesignPulse.Request()
-        req.method, req.plant_preset = method, "khalate2012"
+        req.method, req.plant_preset, req.pulse_length = method, "khalate2012", SLOW_PULSE_LENGTH
         done[label] = (monitor.call(DesignPulse, "/design_pulse", req, timeout=90), time.monotonic())
 
     monitor.call(DesignPulse, "/design_pulse", DesignPulse.Request(method="nope"), timeout=60)  # server is up
@@ -94,7 +97,8 @@ def test_pulse_service_matches_offline_design_and_does_not_block(procs, monitor,
     bad, t_bad = done["bad"]
     assert t_bad < t_fir and not bad.success and "unknown method 'garbage'" in bad.message
 
-    ref = design_pulse(PulseRequest(method="fir", plant_preset="khalate2012"), cache=False)
+    ref = design_pulse(PulseRequest(method="fir", plant_preset="khalate2012", pulse_length=SLOW_PULSE_LENGTH),
+                       cache=False)
     assert resp.success and ref["success"], resp.message
     assert list(resp.waveform) == pytest.approx(ref["waveform"], rel=1e-6, abs=1e-9)
     assert resp.sample_time == ref["sample_time"] and resp.solver_status == ref["solver_status"]

@@ -5,13 +5,17 @@
 - a plant killed mid-run and restarted resynchronises with the learner's latest Feedforward;
 - every bad parameter is one line `plant: ...` and exit status 1; a simulation failure in the
   trial thread ends the node (ERROR, exit 1); SIGINT / SIGTERM mid-run are quiet; n_trials ends
-  the node with exit_when_done.
+  the node with exit_when_done;
+- a stop waits until every subscriber acknowledged the trials published (a SIGSTOPped logger
+  still gets them after SIGCONT), at most 5 s, then says which topic some subscriber may lack.
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -81,8 +85,8 @@ def test_forged_trial_index_is_refused_and_never_the_fallback(procs, monitor, tm
     assert "trial index 2147483647 is more than 3 trial(s) ahead of this plant" in log_text(tmp_path, "plant")
     monitor.wait_for(lambda: f"2 publishers of {ns}/feedforward: {ns}/learner, /test_monitor"
                      in log_text(tmp_path, "plant"), 10, "second publisher named")
+    last_live = max(trials(monitor, ns))  # a stopping learner answers no more trials (it delivers, then exits)
     procs.stop(learner)
-    last_live = max(trials(monitor, ns))
     monitor.wait_for(lambda: last_live + 3 in trials(monitor, ns), 20, "stale trials without the learner")
 
     got = trials(monitor, ns)
@@ -236,3 +240,51 @@ def test_n_trials_then_exit_or_stay_up(procs, monitor, tmp_path):
     monitor.wait_for(lambda: "3 trials done; staying up" in log_text(tmp_path, "stay"), 30, "stay-up line")
     assert stay.poll() is None and [int(m.trial) for m in monitor.messages("/stay/trial")] == [0, 1, 2]
     assert procs.stop(stay) == 0
+
+
+def stalled_logger_and_plant(procs, monitor, tmp_path, ns):
+    """A trial logger, a plant publishing to it (no learner: stale trials every 0.1 s), and the logger
+    SIGSTOPped with trials published after it; the logger and the plant processes."""
+    from ilc_topics.qos import TRIAL_QOS
+
+    from ilc_msgs.msg import Trial
+
+    monitor.subscribe(f"{ns}/trial", Trial, TRIAL_QOS)
+    logger = start(procs, tmp_path, "logger", "trial_logger", "", {"output": str(tmp_path / "bag")})
+    plant = start(procs, tmp_path, "plant", "plant", ns, {"plant": "lag", "trial_period": 0.1,
+                                                          "feedforward_timeout": 0.05, "wait_for_subscribers": 2})
+    monitor.wait_for(lambda: len(monitor.messages(f"{ns}/trial")) >= 5, 60, "5 trials")
+    os.kill(logger.pid, signal.SIGSTOP)
+    time.sleep(0.35)  # ~3 trials the logger cannot acknowledge (fewer than the 10 the AckWindow lets go)
+    os.killpg(plant.pid, signal.SIGINT)
+    return logger, plant
+
+
+def test_a_stop_delivers_the_trials_a_stalled_subscriber_lacks(procs, monitor, tmp_path):
+    """The plant used to exit at once on SIGINT: a logger that had not acknowledged the last trials
+    lost them (a SIGTERMed `ilc demo` had a bag without trials, the logger matched late)."""
+    from ilc_nodes import logview
+
+    logger, plant = stalled_logger_and_plant(procs, monitor, tmp_path, "/deliver")
+    time.sleep(1.0)
+    assert plant.poll() is None, log_text(tmp_path, "plant")  # waiting for the logger's acknowledgements
+    os.kill(logger.pid, signal.SIGCONT)
+    assert plant.wait(10) == 0
+    assert "not every subscriber" not in log_text(tmp_path, "plant")
+    published = {int(m.trial) for m in monitor.messages("/deliver/trial")}
+    assert procs.stop(logger) == 0
+    logged = {int(m.trial) for m in logview.load(tmp_path / "bag")["trials"]["/deliver/trial"]}
+    assert published and published == logged, sorted(published ^ logged)
+
+
+def test_a_stop_gives_up_on_a_subscriber_after_5_s(procs, monitor, tmp_path):
+    from ilc_topics.qos import STOP_DELIVERY_TIMEOUT
+
+    logger, plant = stalled_logger_and_plant(procs, monitor, tmp_path, "/gives_up")
+    t0 = time.monotonic()
+    assert plant.wait(STOP_DELIVERY_TIMEOUT + 5) == 0
+    waited = time.monotonic() - t0
+    os.kill(logger.pid, signal.SIGCONT)
+    assert STOP_DELIVERY_TIMEOUT - 0.5 < waited < STOP_DELIVERY_TIMEOUT + 3, waited
+    [line] = [ln for ln in log_text(tmp_path, "plant").splitlines() if "not every subscriber" in ln]
+    assert line.startswith("[WARN]") and "/gives_up/trial" in line and "within 5 s" in line, line

@@ -22,7 +22,9 @@ After start-up a learner logs warnings and errors only (a fleet's per-trial line
 next to its learning_status topics); ``--log-trials`` keeps its INFO line per trial. A bad parameter of any node is a
 start-up error of the host: ``learners: /fleet/c003: <reason>`` on stderr, exit status 1.
 A plant whose truth simulation fails ends alone (its ERROR line); the host goes on with the
-others and exits with status 1 when it stops.
+others and exits with status 1 when it stops. A stop (SIGINT/SIGTERM) saves every learner's state
+(ends every trial thread), then waits at most 5 s in all until the subscribers acknowledged what the
+host's nodes published (ilc_topics.node_main.StopRequests.deliver).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import sys
 import threading
 
 import rclpy
-from ilc_topics.node_main import run_node
+from ilc_topics.node_main import StopRequests, run_node
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
@@ -153,11 +155,17 @@ def host_learners(args=None) -> int:
                 node.get_logger().set_level(LoggingSeverity.WARN)
         return host
 
+    def spin(host: Host) -> None:
+        stop.interrupting = False  # from here a stop saves every state, then delivers (finish)
+        stop.spin(host.executor)
+
     def finish(host: Host) -> None:
         for node in host.nodes:
             node.flush_state()
+        stop.deliver(host.nodes)
 
-    return run_node(program, make, lambda host: host.executor.spin(), finish=finish, args=args)
+    stop = StopRequests()
+    return run_node(program, make, spin, finish=finish, args=args, stop=stop)
 
 
 def host_plants(args=None) -> int:
@@ -180,16 +188,20 @@ def host_plants(args=None) -> int:
             node.stop()
         for worker in host.workers:
             worker.join(5.0)
+        stop.deliver(host.nodes)
 
-    return run_node(program, make, lambda host: spin_plants(host.executor, host.nodes), finish=finish, args=args)
+    stop = StopRequests()
+    return run_node(program, make, lambda host: spin_plants(host.executor, host.nodes, stop), finish=finish,
+                    args=args, stop=stop)
 
 
-def spin_plants(executor, nodes: list) -> int:
-    """Spin until every plant is done (failed, or finished with exit_when_done); 1 if any failed.
-    A failed plant leaves the executor at once, the others go on (the one-plant node exits on it)."""
+def spin_plants(executor, nodes: list, stop: StopRequests) -> int:
+    """Spin until a stop request or every plant is done (failed, or finished with exit_when_done); 1 if any
+    failed. A failed plant leaves the executor at once, the others go on (the one-plant node exits on it)."""
     live = list(nodes)
-    while live:
-        executor.spin_once(timeout_sec=0.2)
+    stop.interrupting = False  # from here a stop ends the trial threads, then delivers (finish)
+    while live and not stop.stop.is_set():
+        executor.spin_once(timeout_sec=StopRequests.PERIOD)
         for node in [n for n in live if n.finished.is_set() and (n.failure or n.exit_when_done)]:
             executor.remove_node(node)
             live.remove(node)

@@ -14,7 +14,9 @@ is copied; a rejected trial is logged at ERROR with its reason (a copy of a proc
 INFO) and nothing is published from it; a failed update republishes the last good feedforward.
 Each processed trial is one INFO line ("trial 7: NRMSE 1.23e-03, update 4.1 ms, learning"),
 plus a WARNING when the supervisor, the law or the trial order has something to say. A state
-file that cannot be written during the run is logged at ERROR and learning goes on.
+file that cannot be written during the run is logged at ERROR and learning goes on. A stop
+(SIGINT/SIGTERM) writes what the state file lacks, then waits (at most 5 s) until every subscriber
+acknowledged the feedforward and status published (ilc_topics.node_main.StopRequests).
 """
 
 from __future__ import annotations
@@ -24,11 +26,11 @@ import math
 import sys
 import threading
 
-import rclpy
-from ilc_topics.node_main import run_node
+from ilc_topics.node_main import StopRequests, run_node
 from ilc_topics.parameters import Param, ParameterError, declare
 from ilc_topics.qos import FEEDFORWARD_QOS, STATUS_WRITER_QOS, TRIAL_QOS
 from ilc_topics.validation import from_field, to_array, trial_bytes_bound
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
@@ -192,6 +194,10 @@ class LearnerNode(Node):
         if reason:
             print(f"learner: at the stop: {reason}", file=sys.stderr)
 
+    def published(self) -> list:
+        """The publishers whose samples a clean stop delivers (StopRequests.deliver)."""
+        return [self.ff_pub, self.status_pub]
+
     def _on_hold(self, request, response):
         with self._lock:
             save_error = self.core.hold(bool(request.data))
@@ -204,7 +210,19 @@ class LearnerNode(Node):
 
 
 def main(args=None):
-    sys.exit(run_node("learner", LearnerNode, rclpy.spin, finish=LearnerNode.flush_state, args=args))
+    stop = StopRequests()
+
+    def spin(node: LearnerNode) -> None:
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        stop.interrupting = False  # from here a stop saves the state, then delivers (finish)
+        stop.spin(executor)
+
+    def finish(node: LearnerNode) -> None:
+        node.flush_state()
+        stop.deliver([node])
+
+    sys.exit(run_node("learner", LearnerNode, spin, finish=finish, args=args, stop=stop))
 
 
 if __name__ == "__main__":

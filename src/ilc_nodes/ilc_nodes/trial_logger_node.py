@@ -25,17 +25,15 @@ from __future__ import annotations
 
 import datetime
 import queue
-import signal
 import sys
 import threading
 import time
 
-from ilc_topics.node_main import run_node
+from ilc_topics.node_main import StopRequests, run_node
 from ilc_topics.parameters import Param, declare
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from ilc_nodes.answers import ANSWER_OFFSET, FEEDFORWARD, STATUS, TRIAL, Answers, namespace_of
 from ilc_nodes.bag import COMPRESSION, BagWriteError, BagWriter, qos_yaml
@@ -263,26 +261,19 @@ def main(args=None):
     # Own SIGINT/SIGTERM handling: on a stop request the logger first takes every sample the
     # middleware has already received (acknowledged to the publisher), then finalises the bag;
     # a second request ends the drain at once.
-    stop, again = threading.Event(), threading.Event()
-
-    def make() -> TrialLoggerNode:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: (again if stop.is_set() else stop).set())
-        return TrialLoggerNode()
+    stop = StopRequests(interrupting=False)
 
     def spin(node: TrialLoggerNode) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop.is_set() and not node.failed.is_set():
-            executor.spin_once(timeout_sec=0.1)
+        stop.spin(executor, node.failed.is_set)
         if not node.failed.is_set():
             stop_ns = time.time_ns()
-            await_answers(executor, node, again)
-            drain(executor, node, stop_ns, again)
+            await_answers(executor, node, stop.again)
+            drain(executor, node, stop_ns, stop.again)
         return 1 if node.failed.is_set() else 0
 
-    sys.exit(run_node("trial_logger", make, spin, finish=TrialLoggerNode.finish, args=args,
-                      signal_handler_options=SignalHandlerOptions.NO))
+    sys.exit(run_node("trial_logger", TrialLoggerNode, spin, finish=TrialLoggerNode.finish, args=args, stop=stop))
 
 
 def await_answers(executor, node, again: threading.Event) -> None:

@@ -1,5 +1,6 @@
-"""Topic names and QoS profiles of the trial-to-trial contract (one place; docs/your_machine.md), and
-AckWindow, which keeps a keep-last publisher from dropping what a subscriber has not acknowledged.
+"""Topic names and QoS profiles of the trial-to-trial contract (one place; docs/your_machine.md),
+AckWindow, which keeps a keep-last publisher from dropping what a subscriber has not acknowledged, and
+deliver, with which a node's clean stop waits until its subscribers have what it published.
 
 Topics are relative, so one namespace per plant channel composes (/printhead, /murd/x, ...).
 """
@@ -90,3 +91,22 @@ class AckWindow:
             else:
                 self.unacked = 0
         self.unacked += 1
+
+
+STOP_DELIVERY_TIMEOUT = 5.0  # [s] how long a clean stop waits for the readers' acknowledgements
+
+
+def deliver(publishers, timeout: float = STOP_DELIVERY_TIMEOUT, cancelled=lambda: False) -> list[str]:
+    """At a clean stop: wait (at most ``timeout`` [s] in all, or until ``cancelled()``) until every matched
+    reader has acknowledged everything ``publishers`` published; the topics not acknowledged in time.
+
+    Without it a reader matched late (one this writer matched before the reader matched it back) or a
+    lagging one loses the last samples when the writer's process exits.
+    """
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout
+    waiting = list(publishers)
+    while waiting and not cancelled() and time.monotonic() < deadline:
+        waiting = [p for p in waiting if not p.wait_for_all_acked(Duration(seconds=AckWindow.POLL))]
+    return [p.topic_name for p in waiting]

@@ -19,8 +19,10 @@ serves a restarted learner or a late logger, and ``ilc demo`` stops its graph it
 ``exit_when_done`` it exits with status 0 once every subscriber acknowledged the trials.
 A Trial is never published over one some subscriber has not acknowledged yet (keep-last 10; at most
 ``feedforward_timeout`` of waiting, ilc_topics.qos.AckWindow), so a slow or late-matched logger loses
-none. A failing truth simulation (an exception or a non-finite output) ends the node with an
-ERROR line and exit status 1. Parameters: sim_plants.nodes.plant_params (docs/nodes.md).
+none; a stop (SIGINT/SIGTERM) ends the trial thread and then waits (at most 5 s; a second signal cuts it
+short) until every subscriber acknowledged the trials published (ilc_topics.qos.deliver). A failing
+truth simulation (an exception or a non-finite output) ends the node with an ERROR line and exit
+status 1. Parameters: sim_plants.nodes.plant_params (docs/nodes.md).
 
 Start-up pulse (inkjet_channel, pulse_method set): at start-up the node asks the design_pulse
 service for a pulse of that method for its channel (voltage_limit = its input limit), zero-pads
@@ -38,11 +40,10 @@ import time
 
 import numpy as np
 import rclpy
-from ilc_topics.node_main import STARTUP_ERRORS, run_node
+from ilc_topics.node_main import STARTUP_ERRORS, StopRequests, run_node
 from ilc_topics.parameters import ParameterError, declare
-from ilc_topics.qos import FEEDFORWARD_SUB_QOS, FEEDFORWARD_TOPIC, TRIAL_QOS, AckWindow
+from ilc_topics.qos import FEEDFORWARD_SUB_QOS, FEEDFORWARD_TOPIC, TRIAL_QOS, AckWindow, deliver
 from ilc_topics.validation import feedforward_problem, from_field, to_array
-from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -129,7 +130,9 @@ class PlantNode(Node):
         limit = min(abs(x) for x in self.truth.input_limits)
         req.voltage_limit = limit if math.isfinite(limit) else 0.0
         future = client.call_async(req)
-        rclpy.spin_until_future_complete(self, future, timeout_sec=self.pulse_timeout)
+        deadline = time.monotonic() + self.pulse_timeout
+        while not future.done() and time.monotonic() < deadline:  # short waits: a stop request interrupts
+            rclpy.spin_once(self, timeout_sec=StopRequests.PERIOD)
         resp = future.result()
         if resp is None or not resp.success:
             raise RuntimeError(f"design_pulse failed: {getattr(resp, 'message', 'no response')}")
@@ -304,33 +307,39 @@ class PlantNode(Node):
             self.get_logger().info(f"plant {self.plant}: {self.trials_done} trials done; staying up (its Trial "
                                    "history serves a late learner or logger; exit_when_done:=true exits)")
             return
-        acked = self.pub.wait_for_all_acked(Duration(seconds=self.timeout))
+        missing = deliver([self.pub], self.timeout)
         self.get_logger().info(f"plant {self.plant}: {self.trials_done} trials done; exiting"
-                               + ("" if acked else f" (not every subscriber acknowledged within {self.timeout:g} s)"))
+                               + (f" (not every subscriber acknowledged within {self.timeout:g} s)" if missing else ""))
+
+    def published(self) -> list:
+        """The publishers whose samples a clean stop delivers (StopRequests.deliver)."""
+        return [self.pub]
 
 
-def _spin(node: PlantNode) -> int:
-    """The start-up pulse, then the trial thread until done (exit_when_done) or failed; the exit status."""
+def _spin(node: PlantNode, stop: StopRequests) -> int:
+    """The start-up pulse, then the trial thread until stopped, done (exit_when_done) or failed; the exit status."""
     node.fetch_pulse()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     node.worker = threading.Thread(target=node.loop, name="trials", daemon=True)
     node.worker.start()
-    while not (node.finished.is_set() and (node.failure or node.exit_when_done)):
-        executor.spin_once(timeout_sec=0.2)
+    stop.interrupting = False  # from here a stop ends the trial thread, then delivers (_stop)
+    stop.spin(executor, lambda: node.finished.is_set() and (node.failure or node.exit_when_done))
     return 1 if node.failure else 0
 
 
-def _stop(node: PlantNode) -> None:
+def _stop(node: PlantNode, stop: StopRequests) -> None:
     node.stop()
     if node.worker is not None:
         node.worker.join(5.0)
+        stop.deliver([node])
 
 
 def run(default_plant: str = "lag", node_name: str = "plant", axis: str | None = None, args=None) -> int:
     """Run one plant node until stopped, done (exit_when_done) or failed; the exit status."""
-    return run_node(node_name, lambda: PlantNode(default_plant, node_name, axis), _spin, finish=_stop, args=args,
-                    errors=(*STARTUP_ERRORS, RuntimeError))
+    stop = StopRequests()
+    return run_node(node_name, lambda: PlantNode(default_plant, node_name, axis), lambda node: _spin(node, stop),
+                    finish=lambda node: _stop(node, stop), args=args, errors=(*STARTUP_ERRORS, RuntimeError), stop=stop)
 
 
 def main(args=None):

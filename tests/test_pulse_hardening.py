@@ -212,8 +212,12 @@ def test_quick_requests_answered_while_designs_run(procs, monitor, tmp_path):
     c = client(monitor)
     cached_req = DesignPulse.Request(method="nominal", plant_preset="khalate2012", reference_order=2)
     assert wait(c.call_async(cached_req), 90).success  # primes the cache
-    slow = [c.call_async(DesignPulse.Request(method="robust-pdlf", plant_preset="khalate2012", reference_order=o))
-            for o in (3, 4, 5, 6)]
+    # a 600-sample fir design takes ~6 s here (robust-pdlf at orders 3-6 now ends in 0.5-1 s, too soon to
+    # overlap the quick requests); the robust-pdlf design beside it shows its progress lines in the log
+    slow = [c.call_async(DesignPulse.Request(method="fir", plant_preset="khalate2012", pulse_length=600)),
+            c.call_async(DesignPulse.Request(method="robust-pdlf", plant_preset="khalate2012", reference_order=8)),
+            *(c.call_async(DesignPulse.Request(method="fir", plant_preset="khalate2012", pulse_length=n))
+              for n in (610, 620))]
     time.sleep(1.0)
     quick = {"invalid": DesignPulse.Request(method="nope", plant_preset="khalate2012"),
              "cached": cached_req,

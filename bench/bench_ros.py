@@ -10,10 +10,12 @@
 3. A breakdown of one trial's work measured in this process: truth simulation, law update,
    Trial (de)serialisation of the N-sample message, the learner's validation, the error metrics;
    the rest of the trial period is the two DDS hops and the nodes' Python overhead.
+4. dds_round_trip: the middleware's floor, two bare rclpy processes (SingleThreadedExecutor, Trial
+   QoS) echoing an N-sample Trial: round-trip ms (two hops, no work), p50 and p95 of 500.
 
 The trial logger's own throughput is bench/bench_logger.py's.
 
-Usage: python bench/bench_ros.py [--trials K]
+Usage: python bench/bench_ros.py [--trials K]   (--echo / --ping: the round trip's two processes)
 """
 
 from __future__ import annotations
@@ -153,10 +155,65 @@ def breakdown(plant, law) -> dict:
             "metrics_ms": median_ms(lambda: trial_metrics(r, result.output))}
 
 
+def round_trip_node(role: str, n: int) -> None:
+    """One side of dds_round_trip: 'echo' republishes every Trial on ping as pong; 'ping' sends 500 and
+    prints the round-trip figures [ms] as JSON (the first 50 are warm-up)."""
+    import rclpy
+    from ilc_topics.qos import TRIAL_QOS
+    from ilc_topics.validation import to_array
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from ilc_msgs.msg import Trial
+
+    rclpy.init()
+    node = rclpy.create_node(f"round_trip_{role}")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    if role == "echo":
+        pong = node.create_publisher(Trial, "pong", TRIAL_QOS)
+        node.create_subscription(Trial, "ping", pong.publish, TRIAL_QOS)
+        try:
+            executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            return
+    msg = Trial()
+    msg.plant, msg.reference = "round_trip", to_array(np.zeros(n))
+    msg.input, msg.output = msg.reference, msg.reference
+    ping, back = node.create_publisher(Trial, "ping", TRIAL_QOS), []
+    node.create_subscription(Trial, "pong", lambda m: back.append(time.perf_counter()), TRIAL_QOS)
+    while ping.get_subscription_count() < 1 or node.count_publishers("pong") < 1:
+        executor.spin_once(timeout_sec=0.1)
+    time.sleep(0.5)  # both sides matched both ways
+    rtt = []
+    for k in range(500):
+        msg.trial, count, t0 = k, len(back), time.perf_counter()
+        ping.publish(msg)
+        while len(back) == count:
+            executor.spin_once(timeout_sec=1.0)
+        rtt.append(1e3 * (back[-1] - t0))
+    rtt = np.array(rtt[50:])
+    print(json.dumps({"n_samples": n, "p50_ms": float(np.median(rtt)), "p95_ms": float(np.percentile(rtt, 95))}))
+
+
+def dds_round_trip(n: int, env) -> dict:
+    echo = subprocess.Popen([sys.executable, __file__, "--echo", str(n)], env=env, start_new_session=True)
+    try:
+        out = subprocess.run([sys.executable, __file__, "--ping", str(n)], env=env, capture_output=True, text=True,
+                             timeout=120, check=True)
+    finally:
+        stop_process(echo)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=200)
+    ap.add_argument("--echo", type=int, metavar="N", help=argparse.SUPPRESS)
+    ap.add_argument("--ping", type=int, metavar="N", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.echo or args.ping:
+        round_trip_node("echo" if args.echo else "ping", args.echo or args.ping)
+        return
     from ilc_nodes.monitor import Monitor
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -174,9 +231,13 @@ def main():
             finally:
                 monitor.close()
     offline = offline_rate(plant, law, args.trials)
+    breakdown_figures = breakdown(plant, law)
+    n = breakdown_figures["n_samples"]
+    round_trip = dds_round_trip(n, dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id())))
     ros = runs["with_logger"]["trials_per_second"] or 0.0
     out = {"bench": "ros", "cpu_count": os.cpu_count(), "load_average": os.getloadavg(), "graph": runs,
-           "offline_trials_per_second": offline, "ros_over_offline": ros / offline, "breakdown": breakdown(plant, law),
+           "offline_trials_per_second": offline, "ros_over_offline": ros / offline, "breakdown": breakdown_figures,
+           "dds_round_trip_ms": round_trip,
            "targets": {"trials_per_second": 100, "ros_over_offline": 0.6},
            "meets": {"trials_per_second": ros >= 100, "ros_over_offline": ros / offline >= 0.6}}
     json.dump(out, sys.stdout)

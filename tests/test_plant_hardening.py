@@ -266,7 +266,9 @@ def test_a_stop_delivers_the_trials_a_stalled_subscriber_lacks(procs, monitor, t
     from ilc_nodes import logview
 
     logger, plant = stalled_logger_and_plant(procs, monitor, tmp_path, "/deliver")
-    time.sleep(1.0)
+    # a plant that does not wait is gone within ~0.1 s; the resumed logger acknowledges at the latest with the
+    # writer's next heartbeat (Fast DDS: 3 s), so the stall leaves that much of the 5 s
+    time.sleep(0.6)
     assert plant.poll() is None, log_text(tmp_path, "plant")  # waiting for the logger's acknowledgements
     os.kill(logger.pid, signal.SIGCONT)
     assert plant.wait(10) == 0

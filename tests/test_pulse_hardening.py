@@ -212,12 +212,10 @@ def test_quick_requests_answered_while_designs_run(procs, monitor, tmp_path):
     c = client(monitor)
     cached_req = DesignPulse.Request(method="nominal", plant_preset="khalate2012", reference_order=2)
     assert wait(c.call_async(cached_req), 90).success  # primes the cache
-    # a 600-sample fir design takes ~6 s here (robust-pdlf at orders 3-6 now ends in 0.5-1 s, too soon to
-    # overlap the quick requests); the robust-pdlf design beside it shows its progress lines in the log
-    slow = [c.call_async(DesignPulse.Request(method="fir", plant_preset="khalate2012", pulse_length=600)),
-            c.call_async(DesignPulse.Request(method="robust-pdlf", plant_preset="khalate2012", reference_order=8)),
-            *(c.call_async(DesignPulse.Request(method="fir", plant_preset="khalate2012", pulse_length=n))
-              for n in (610, 620))]
+    # fir designs of 600+ samples take ~6 s each here (robust-pdlf at orders 3-6 now ends in 0.5-1 s, too soon
+    # to overlap the quick requests)
+    slow = [c.call_async(DesignPulse.Request(method="fir", plant_preset="khalate2012", pulse_length=n))
+            for n in (600, 610, 620, 630)]
     time.sleep(1.0)
     quick = {"invalid": DesignPulse.Request(method="nope", plant_preset="khalate2012"),
              "cached": cached_req,
@@ -234,6 +232,8 @@ def test_quick_requests_answered_while_designs_run(procs, monitor, tmp_path):
     results = [wait(f, 150) for f in slow]
     busy = [r for r in results if r.message == "busy: 2 designs running, retry later"]
     assert len(busy) == 2 and all(r.success for r in results if r not in busy)
+    pdlf = DesignPulse.Request(method="robust-pdlf", plant_preset="khalate2012", reference_order=3)
+    assert wait(c.call_async(pdlf), 90).success  # its progress lines
     text = log.read_text()
     assert "started: robust-pdlf, predicted" in text and "synthesis solved (Theorem 2" in text
     assert "done in" in text

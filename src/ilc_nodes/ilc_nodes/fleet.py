@@ -155,17 +155,13 @@ def host_learners(args=None) -> int:
                 node.get_logger().set_level(LoggingSeverity.WARN)
         return host
 
-    def spin(host: Host) -> None:
-        stop.interrupting = False  # from here a stop saves every state, then delivers (finish)
-        stop.spin(host.executor)
-
     def finish(host: Host) -> None:
         for node in host.nodes:
             node.flush_state()
         stop.deliver(host.nodes)
 
     stop = StopRequests()
-    return run_node(program, make, spin, finish=finish, args=args, stop=stop)
+    return run_node(program, make, lambda host: stop.spin(host.executor), finish=finish, args=args, stop=stop)
 
 
 def host_plants(args=None) -> int:
@@ -199,12 +195,14 @@ def spin_plants(executor, nodes: list, stop: StopRequests) -> int:
     """Spin until a stop request or every plant is done (failed, or finished with exit_when_done); 1 if any
     failed. A failed plant leaves the executor at once, the others go on (the one-plant node exits on it)."""
     live = list(nodes)
-    stop.interrupting = False  # from here a stop ends the trial threads, then delivers (finish)
-    while live and not stop.stop.is_set():
-        executor.spin_once(timeout_sec=StopRequests.PERIOD)
+
+    def all_done() -> bool:
         for node in [n for n in live if n.finished.is_set() and (n.failure or n.exit_when_done)]:
             executor.remove_node(node)
             live.remove(node)
+        return not live
+
+    stop.spin(executor, all_done)
     return 1 if any(n.failure for n in nodes) else 0
 
 

@@ -215,8 +215,7 @@ def main(args=None):
     def spin(node: LearnerNode) -> None:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        stop.interrupting = False  # from here a stop saves the state, then delivers (finish)
-        stop.spin(executor)
+        stop.spin(executor)  # a stop ends it; finish saves the state, then delivers
 
     def finish(node: LearnerNode) -> None:
         node.flush_state()

@@ -27,9 +27,9 @@ class StopRequests:
     """SIGINT and SIGTERM as events, in place of rclpy's handler (which shuts the context down at once).
 
     The first request sets ``stop``; while ``interrupting`` (the default: a node being built or waiting at
-    start-up) it also raises KeyboardInterrupt, as Ctrl-C does. A node that may not lose what it has
-    published clears ``interrupting`` once it runs, spins with ``spin`` and, after ``stop``, delivers. A
-    second request sets ``again``: cut the clean stop short.
+    start-up) it also raises KeyboardInterrupt, as Ctrl-C does. ``spin`` clears ``interrupting``: from then
+    on a stop ends the spin and the node delivers what it published (``deliver``). A second request sets
+    ``again``: cut the clean stop short.
     """
 
     PERIOD = 0.1  # [s] how often ``spin`` looks at the request
@@ -51,7 +51,8 @@ class StopRequests:
             raise KeyboardInterrupt
 
     def spin(self, executor, done: Callable[[], bool] = lambda: False) -> None:
-        """Spin ``executor`` until a stop request or ``done()``."""
+        """Spin ``executor`` until a stop request or ``done()``; a stop no longer interrupts from here."""
+        self.interrupting = False
         while not self.stop.is_set() and not done():
             executor.spin_once(timeout_sec=self.PERIOD)
 

@@ -323,7 +323,6 @@ def _spin(node: PlantNode, stop: StopRequests) -> int:
     executor.add_node(node)
     node.worker = threading.Thread(target=node.loop, name="trials", daemon=True)
     node.worker.start()
-    stop.interrupting = False  # from here a stop ends the trial thread, then delivers (_stop)
     stop.spin(executor, lambda: node.finished.is_set() and (node.failure or node.exit_when_done))
     return 1 if node.failure else 0
 

@@ -42,17 +42,19 @@ def start(node, ns, params, env, log):
 
 
 def bench_graph(plant, law, trials, env, work, monitor, with_logger=True):
-    from ilc_topics.qos import FEEDFORWARD_SUB_QOS, STATUS_QOS, TRIAL_QOS
+    """One run of the graph. The bench observes only LearningStatus (150 B per trial): a reader of the
+    48 kB Trial here would be one more subscriber the plant waits for and one more process on the 2
+    cores. The stamps of Trial and Feedforward come from the logger's bag afterwards (with_logger)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    from ilc_msgs.msg import Feedforward, LearningStatus, Trial
+    from ilc_msgs.msg import LearningStatus
+
+    every_status = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)  # a lagging bench loses none
 
     sim_ms = truth_trial_ms(plant)  # just before the graph: the machine's load varies
     ns = f"/{plant}"
-    t_trial, t_ff = {}, {}  # header stamps [s]: when the plant / the learner published (one system clock)
-    monitor.subscribe(f"{ns}/trial", Trial, TRIAL_QOS, callback=lambda t, m: t_trial.setdefault(int(m.trial), stamp(m)))
-    monitor.subscribe(f"{ns}/feedforward", Feedforward, FEEDFORWARD_SUB_QOS,
-                      callback=lambda t, m: t_ff.setdefault(int(m.trial), stamp(m)))
-    status = monitor.subscribe(f"{ns}/learning_status", LearningStatus, STATUS_QOS)
+    status = monitor.subscribe(f"{ns}/learning_status", LearningStatus, every_status)
     logger = start("trial_logger", "", {"output": str(work / "graph_bag")}, env, work / "graph_logger.log") \
         if with_logger else None
     nodes = [logger] if logger else []
@@ -60,30 +62,41 @@ def bench_graph(plant, law, trials, env, work, monitor, with_logger=True):
         nodes.append(start("learner", ns, {"model": plant, "law": law}, env, work / "graph_learner.log"))
         monitor.wait_for(lambda: status.get_publisher_count() > 0, 120, "learner")
         nodes.append(start("plant", ns, {"plant": plant, "n_trials": trials,
-                                         "wait_for_subscribers": 3 if with_logger else 2, "feedforward_timeout": 10.0},
+                                         "wait_for_subscribers": 2 if with_logger else 1, "feedforward_timeout": 10.0},
                            env, work / "graph_plant.log"))
         monitor.wait_for(lambda: len(monitor.messages(f"{ns}/learning_status")) >= trials, 60 + trials, "all trials")
     finally:  # a failed run leaves no node behind: plant, learner, then the logger
         for p in reversed(nodes):
             stop_process(p, timeout=30)
     statuses = monitor.messages(f"{ns}/learning_status")
-    logged = None
+    t_status = sorted(stamp(m) for m in statuses)  # the learner's stamps [s], one per trial
+    span = t_status[-1] - t_status[0]
+    upd = np.array([s.update_seconds for s in statuses]) * 1e3
+    out = {"plant": plant, "law": law, "trials": trials,
+           "trials_per_second": (len(t_status) - 1) / span if span > 0 else None, "truth_trial_ms": sim_ms,
+           "law_update_ms_p95": float(np.percentile(upd, 95)),
+           "stale_trials": (work / "graph_plant.log").read_text().count("(stale)")}
     if with_logger:
-        from ilc_nodes import logview
+        out.update(bag_timing(work / "graph_bag", ns))
+    return out
 
-        logged = len(logview.info(work / "graph_bag")["plants"][0]["trials"])
-    stale = sum(1 for m in monitor.messages(f"{ns}/trial") if m.stale)
+
+def bag_timing(bag, ns) -> dict:
+    """From the logger's bag: the learner latency (Trial k published -> Feedforward k+1 published) and
+    plant_ms (Feedforward k+1 published -> Trial k+1 published), by header stamps (one system clock)."""
+    from ilc_nodes.bag import deserializer, read_bag
+
+    decode, t_trial, t_ff = deserializer(), {}, {}
+    for m in read_bag(bag).messages:
+        if m.topic in (f"{ns}/trial", f"{ns}/feedforward"):
+            msg = decode(m.msgtype, m.data)
+            (t_trial if m.topic.endswith("/trial") else t_ff).setdefault(int(msg.trial), stamp(msg))
     ks = sorted(t_trial)
-    span = t_trial[ks[-1]] - t_trial[ks[0]]
     lat = np.array([t_ff[k + 1] - t_trial[k] for k in ks if k + 1 in t_ff]) * 1e3
     plant_ms = np.array([t_trial[k + 1] - t_ff[k + 1] for k in ks if k + 1 in t_ff and k + 1 in t_trial]) * 1e3
-    upd = np.array([s.update_seconds for s in statuses]) * 1e3
-    return {"plant": plant, "law": law, "trials": trials,
-            "trials_per_second": (len(ks) - 1) / span if span > 0 else None, "truth_trial_ms": sim_ms,
-            "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p95": float(np.percentile(lat, 95)),
-            "latency_ms_max": float(lat.max()), "law_update_ms_p95": float(np.percentile(upd, 95)),
-            "plant_ms_p50": float(np.percentile(plant_ms, 50)),
-            "logged_trials": logged, "stale_trials": int(stale)}
+    return {"logged_trials": len(ks), "latency_ms_p50": float(np.percentile(lat, 50)),
+            "latency_ms_p95": float(np.percentile(lat, 95)), "latency_ms_max": float(lat.max()),
+            "plant_ms_p50": float(np.percentile(plant_ms, 50))}
 
 
 def stamp(msg) -> float:

@@ -134,3 +134,27 @@ def test_pulse_server_answers_garbage_with_reasons(procs, monitor, tmp_path):
     assert server.poll() is None
     lines = (tmp_path / "pulse_server.log").read_text().splitlines()
     assert sum("rejected" in x or "refused" in x for x in lines) == len(cases)  # one logged reason per request
+
+
+def test_incompatible_qos_publishers_are_warned_about_and_the_loop_goes_on(procs, monitor, tmp_path):
+    """The plant's Feedforward and the learner's Trial subscriptions are read by their trial threads
+    (ilc_topics.thread_reader), which run the subscriptions' QoS event handlers themselves: a best-effort
+    publisher gets rclpy's incompatible-QoS warning in the subscriber's log (while its trial thread runs:
+unlimited trials here), and the loop runs on."""
+    from ilc_topics.qos import STATUS_QOS
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from ilc_msgs.msg import Feedforward, LearningStatus, Trial
+
+    best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    monitor.publisher("/q/trial", Trial, best_effort)
+    monitor.publisher("/q/feedforward", Feedforward, best_effort)
+    monitor.subscribe("/q/learning_status", LearningStatus, STATUS_QOS)
+    start(procs, tmp_path, "learner", "learner", "/q", {"model": "lag"})
+    start(procs, tmp_path, "plant", "plant", "/q", {"plant": "lag", "wait_for_subscribers": 1, "trial_period": 0.05})
+    warning = "offering incompatible QoS. No messages will be received from it. Last incompatible policy: RELIABILITY"
+    for node in ("learner", "plant"):
+        monitor.wait_for(lambda n=node: warning in (tmp_path / f"{n}.log").read_text(), 30, f"{node}'s QoS warning")
+    monitor.wait_for(lambda: len(monitor.messages("/q/learning_status")) >= 3, 30, "3 trials learned")
+    trials = [m.trial for m in monitor.messages("/q/learning_status")]
+    assert trials == list(range(len(trials)))

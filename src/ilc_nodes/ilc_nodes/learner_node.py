@@ -29,6 +29,7 @@ import threading
 from ilc_topics.node_main import StopRequests, run_node
 from ilc_topics.parameters import Param, ParameterError, declare
 from ilc_topics.qos import FEEDFORWARD_QOS, STATUS_WRITER_QOS, TRIAL_QOS
+from ilc_topics.thread_reader import ThreadReader
 from ilc_topics.validation import from_field, to_array, trial_bytes_bound
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -77,7 +78,11 @@ def law_options(text: str) -> dict:
 
 
 class LearnerNode(Node):
-    def __init__(self):
+    """``thread_reader``: a trial thread of its own takes and processes the Trials (``take_trials``;
+    ilc_topics.thread_reader; the node runs alone in its process); otherwise the executor's callback does
+    (a fleet host)."""
+
+    def __init__(self, thread_reader: bool = False):
         super().__init__("learner")
         from std_srvs.srv import SetBool, Trigger
 
@@ -92,12 +97,18 @@ class LearnerNode(Node):
                                 supervisor=supervisor, state_file=v["state_file"],
                                 max_trial_jump=v["max_trial_jump"], save_every=v["state_save_every"])
         self._lock = threading.Lock()
+        self.failure: BaseException | None = None  # what ended the trial thread (thread_reader)
         self.ff_pub = self.create_publisher(Feedforward, "feedforward", FEEDFORWARD_QOS)
         self.status_pub = self.create_publisher(LearningStatus, "learning_status", STATUS_WRITER_QOS)
         # raw: a Trial is judged by its serialised size before it is deserialised (a 240 MB message is refused
         # without the copies deserialisation makes)
         self._max_trial_bytes = trial_bytes_bound(self.core.reference.size)
-        self.create_subscription(Trial, "trial", self._on_trial, TRIAL_QOS, raw=True)
+        if thread_reader:
+            self._reader = ThreadReader(self)
+            self._reader.subscribe(Trial, "trial", TRIAL_QOS, raw=True)
+        else:
+            self._reader = None
+            self.create_subscription(Trial, "trial", self._on_trial, TRIAL_QOS, raw=True)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/hold", self._on_hold)
         c = self.core
@@ -116,6 +127,16 @@ class LearnerNode(Node):
         msg.sample_time = self.core.sample_time
         msg.input = to_array(self.core.feedforward)
         self.ff_pub.publish(msg)
+
+    def take_trials(self, stopped) -> None:
+        """The trial thread (thread_reader): process every Trial as it arrives until ``stopped()``; an
+        exception ends it and is kept in ``failure`` (the main thread raises it, as an executor would)."""
+        try:
+            while not stopped():
+                for _, data, _ in self._reader.take(StopRequests.PERIOD):
+                    self._on_trial(data)
+        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
+            self.failure = exc
 
     # --- callbacks: wiring only ---------------------------------------------------------------
     def _on_trial(self, data: bytes) -> None:
@@ -212,16 +233,27 @@ class LearnerNode(Node):
 def main(args=None):
     stop = StopRequests()
 
+    trials: list[threading.Thread] = []
+
     def spin(node: LearnerNode) -> None:
-        executor = SingleThreadedExecutor()
+        executor = SingleThreadedExecutor()  # the services and timers; the trial thread takes the Trials
         executor.add_node(node)
-        stop.spin(executor)  # a stop ends it; finish saves the state, then delivers
+        trials.append(threading.Thread(target=node.take_trials, args=(stop.stop.is_set,), name="trials",
+                                       daemon=True))
+        trials[0].start()
+        stop.spin(executor, lambda: not trials[0].is_alive())  # finish ends the trial thread, saves, delivers
+        if node.failure is not None:
+            raise node.failure
 
     def finish(node: LearnerNode) -> None:
+        stop.stop.set()
+        for thread in trials:
+            thread.join()
         node.flush_state()
         stop.deliver([node])
 
-    sys.exit(run_node("learner", LearnerNode, spin, finish=finish, args=args, stop=stop))
+    sys.exit(run_node("learner", lambda: LearnerNode(thread_reader=True), spin, finish=finish, args=args,
+                      stop=stop))
 
 
 if __name__ == "__main__":

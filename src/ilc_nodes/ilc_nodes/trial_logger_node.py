@@ -2,9 +2,10 @@
 
 Subscriptions are raw (the CDR bytes are written without deserialising). Topics are given by
 the ``topics`` parameter or, by default, every topic of the suite's three message types that
-appears in the graph (re-checked every ``discovery_period`` s). The subscription callback only
-queues the bytes; a writer thread writes them (ilc_nodes.bag). The queue is bounded
-(``queue_size`` messages, ``queue_bytes`` bytes): when it is full the callback waits and the
+appears in the graph (re-checked every ``discovery_period`` s). A reader thread takes the messages
+of every subscription (ilc_topics.thread_reader: no executor wake-up per message) and only queues
+the bytes; a writer thread writes them (ilc_nodes.bag). The queue is bounded
+(``queue_size`` messages, ``queue_bytes`` bytes): when it is full the reader waits and the
 logger says so; the samples arriving meanwhile stay in the middleware (keep-all subscriptions,
 see subscription_qos), none is dropped. Lost samples reported by the middleware are counted
 and logged. A chunk is closed at least every ``flush_period`` s. SIGINT/SIGTERM first take every
@@ -14,7 +15,7 @@ publishers are matched (ilc_nodes.answers: samples lost in the transport come ag
 publisher's next heartbeat), then drain the queue and finalise the bag (summary, footer, metadata.yaml).
 
 A write error (e.g. the disk is full) is logged at ERROR with the bag's path and the count of
-lost messages; the bag is cut back to its last consistent chunk (ilc_nodes.bag), the callback
+lost messages; the bag is cut back to its last consistent chunk (ilc_nodes.bag), the reader
 stops queueing (it never waits for a dead writer) and the node exits with status 1.
 
 Parameters (ilc_topics.parameters; wrong types, ranges and unknown names are one-line errors):
@@ -31,6 +32,7 @@ import time
 
 from ilc_topics.node_main import StopRequests, run_node
 from ilc_topics.parameters import Param, declare
+from ilc_topics.thread_reader import ThreadReader
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -83,6 +85,7 @@ class TrialLoggerNode(Node):
         self.subs: dict[str, object] = {}
         self.channels: dict[int, tuple[str, str]] = {}  # channel id -> (topic, msgtype)
         self.answers = Answers()
+        self._answers_lock = threading.Lock()  # the reader records, the main thread asks what is owed
         self.lost = 0  # reported by the middleware
         self.unwritten = 0  # received but not in the bag (write error)
         self.received = 0
@@ -94,6 +97,11 @@ class TrialLoggerNode(Node):
         self.failed = threading.Event()  # the bag cannot be written any more
         self._writer = threading.Thread(target=self._write_loop, name="bag-writer", daemon=True)
         self._writer.start()
+        self.reader = ThreadReader(self)
+        self._reading = threading.Event()
+        self._reading.set()
+        self._reader_thread = threading.Thread(target=self._read_loop, name="bag-reader", daemon=True)
+        self._reader_thread.start()
         self.create_timer(v["discovery_period"], self._discover)
         self._discover()
         self.get_logger().info(f"logging to {self.bag.directory} ({v['compression']}); "
@@ -120,28 +128,38 @@ class TrialLoggerNode(Node):
         offered = qos_yaml("reliable", "transient_local", depth)
         cid = self.bag.add_topic(topic, msgtype, offered)
         self.channels[cid] = (topic, msgtype)
-        kw = {}
         try:
             from rclpy.event_handler import SubscriptionEventCallbacks
 
-            kw["event_callbacks"] = SubscriptionEventCallbacks(
-                message_lost=lambda info, t=topic: self._on_lost(t, info))
+            events = SubscriptionEventCallbacks(message_lost=lambda info, t=topic: self._on_lost(t, info))
         except ImportError:
-            pass
+            events = None
         try:
-            self.subs[topic] = self.create_subscription(cls, topic, lambda data, info, c=cid: self._on_message(
-                c, data, info), qos, raw=True, **kw)
+            self.subs[topic] = self.reader.subscribe(cls, topic, qos, raw=True, event_callbacks=events, key=cid)
         except Exception:  # message-lost events unsupported by this middleware: subscribe without them
-            kw.pop("event_callbacks", None)
-            self.subs[topic] = self.create_subscription(cls, topic, lambda data, info, c=cid: self._on_message(
-                c, data, info), qos, raw=True)
+            self.subs[topic] = self.reader.subscribe(cls, topic, qos, raw=True, key=cid)
         self.get_logger().info(f"recording {topic} [{msgtype}]")
 
-    # --- callbacks: wiring only ---------------------------------------------------------------
+    # --- reader thread ----------------------------------------------------------------------
+    def _read_loop(self) -> None:
+        try:
+            while self._reading.is_set():
+                for cid, data, info in self.reader.take(0.05):
+                    self._on_message(cid, data, info)
+        except Exception as exc:  # noqa: BLE001 - a dead reader must end the node, never record nothing quietly
+            self.get_logger().error(f"the reader stopped: {type(exc).__name__}: {exc}; the logger stops")
+            self.failed.set()
+
+    def stop_reading(self) -> None:
+        """End the reader thread (after the stop's drain; nothing is taken after it)."""
+        self._reading.clear()
+        self._reader_thread.join()
+
     def _on_message(self, cid: int, data: bytes, info: dict) -> None:
         self.received += 1
         self.last_received_ns = info["received_timestamp"]  # when the middleware got it (this clock)
-        self.answers.record(*self.channels[cid], data)
+        with self._answers_lock:
+            self.answers.record(*self.channels[cid], data)
         if self.failed.is_set() or not self._reserve(len(data)):
             self.unwritten += 1
             return
@@ -178,7 +196,7 @@ class TrialLoggerNode(Node):
             return False
 
     def _back_pressure(self, what: str) -> None:
-        # The callback waits for the writer: DDS (reliable) holds further samples meanwhile.
+        # The reader waits for the writer: DDS (reliable) holds further samples meanwhile.
         self.waits += 1
         now = time.monotonic()
         if now - self._last_warn > 1.0:
@@ -195,7 +213,8 @@ class TrialLoggerNode(Node):
         """The answers to recorded trials not recorded yet, on topics with a matched publisher."""
         answering = {(namespace_of(topic), msgtype) for topic, msgtype in self.channels.values()
                      if msgtype in ANSWER_OFFSET and self.subs[topic].get_publisher_count() > 0}
-        return self.answers.owed(answering)
+        with self._answers_lock:
+            return self.answers.owed(answering)
 
     # --- writer thread --------------------------------------------------------------------
     def _write_loop(self) -> None:
@@ -242,6 +261,7 @@ class TrialLoggerNode(Node):
                 return n
 
     def finish(self) -> None:
+        self.stop_reading()
         self._stop.set()
         self._writer.join()
         try:

@@ -52,7 +52,7 @@ def feedforward_problem(plant: str, n: int, msg_plant: str, u: np.ndarray, sampl
     """Why a Feedforward cannot be applied by plant ``plant`` with N = ``n`` (None if it can)."""
     if msg_plant != plant:
         return f"feedforward is for plant {short(msg_plant)}, this is {plant!r}"
-    if sample_time > 0 and not np.isclose(sample_time, expected_sample_time, rtol=1e-9, atol=0):
+    if sample_time > 0 and not math.isclose(sample_time, expected_sample_time, rel_tol=1e-9, abs_tol=0.0):
         return f"feedforward sample time {sample_time:g} s differs from the plant's {expected_sample_time:g} s"
     return vector_problem("feedforward input", u, n)
 

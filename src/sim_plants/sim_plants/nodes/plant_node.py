@@ -43,6 +43,7 @@ import rclpy
 from ilc_topics.node_main import STARTUP_ERRORS, StopRequests, run_node
 from ilc_topics.parameters import ParameterError, declare
 from ilc_topics.qos import FEEDFORWARD_SUB_QOS, FEEDFORWARD_TOPIC, TRIAL_QOS, AckWindow, deliver
+from ilc_topics.thread_reader import ThreadReader
 from ilc_topics.validation import feedforward_problem, from_field, to_array
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -61,7 +62,11 @@ class SimulationError(RuntimeError):
 
 
 class PlantNode(Node):
-    def __init__(self, default_plant: str = "lag", node_name: str = "plant", axis: str | None = None):
+    """``thread_reader``: the trial thread takes the Feedforward itself (ilc_topics.thread_reader; the node
+    runs alone in its process); otherwise the executor's callback hands it over (a fleet host)."""
+
+    def __init__(self, default_plant: str = "lag", node_name: str = "plant", axis: str | None = None,
+                 thread_reader: bool = False):
         super().__init__(node_name)
         from ilc_msgs.msg import Feedforward, Trial
 
@@ -108,7 +113,12 @@ class PlantNode(Node):
 
         self.pub = self.create_publisher(Trial, "trial", TRIAL_QOS)
         self._acks = AckWindow(self.pub, TRIAL_QOS.depth, self.timeout, self.get_logger())
-        self.create_subscription(Feedforward, FEEDFORWARD_TOPIC, self._on_feedforward, FEEDFORWARD_SUB_QOS)
+        if thread_reader:
+            self._reader = ThreadReader(self)
+            self._reader.subscribe(Feedforward, FEEDFORWARD_TOPIC, FEEDFORWARD_SUB_QOS)
+        else:
+            self._reader = None
+            self.create_subscription(Feedforward, FEEDFORWARD_TOPIC, self._on_feedforward, FEEDFORWARD_SUB_QOS)
         self._ff_topic = self.resolve_topic_name(FEEDFORWARD_TOPIC)
         self.create_timer(PUBLISHER_CHECK_PERIOD, self._check_publishers)
         self.get_logger().info(
@@ -204,7 +214,7 @@ class PlantNode(Node):
 
     def _loop(self) -> None:
         while self._running and self.pub.get_subscription_count() < self.wait_subscribers:
-            time.sleep(0.02)
+            self._receive(lambda: False, 0.02)  # Feedforward that comes meanwhile is judged (and logged) at once
         if not self._running:
             return
         k = self._first_trial()
@@ -242,17 +252,19 @@ class PlantNode(Node):
         delivered as a burst to a restarted plant), once no more arrive for RESYNC_SETTLE."""
         t0 = time.monotonic()
         deadline, give_up = t0 + self.timeout, t0 + NO_PUBLISHER_WAIT
+        seen, quiet_since = 0, time.monotonic()
+        while self._running:
+            publishers = self.count_publishers(self._ff_topic)
+            now = time.monotonic()
+            with self._cond:
+                count = len(self._announced)
+            if count != seen:
+                seen, quiet_since = count, now
+            settled = seen and now - quiet_since >= RESYNC_SETTLE
+            if settled or now >= deadline or (not publishers and now >= give_up):
+                break
+            self._receive(lambda n=seen: len(self._announced) != n, 0.02)
         with self._cond:
-            seen, quiet_since = 0, time.monotonic()
-            while self._running:
-                publishers = self.count_publishers(self._ff_topic)
-                now = time.monotonic()
-                if len(self._announced) != seen:
-                    seen, quiet_since = len(self._announced), now
-                settled = seen and now - quiet_since >= RESYNC_SETTLE
-                if settled or now >= deadline or (not publishers and now >= give_up):
-                    break
-                self._cond.wait(timeout=0.02)
             announced = sorted(set(self._announced))
         waited = f"after {time.monotonic() - t0:.2f} s"
         if not announced:
@@ -272,11 +284,28 @@ class PlantNode(Node):
             return self.startup_pulse, -1, False
         with self._cond:
             refused = self._inputs.begin(k)
-            self._cond.wait_for(lambda: self._inputs.has(k) or not self._running, timeout=self.timeout)
-            taken = self._inputs.take(k)
         for reason in refused:
             self._reject(reason)
-        return taken
+        self._receive(lambda: self._inputs.has(k), self.timeout)
+        with self._cond:
+            return self._inputs.take(k)
+
+    def _receive(self, ready, timeout: float) -> None:
+        """Let Feedforward arrive until ``ready()`` (evaluated under the lock), a stop, or ``timeout`` [s]."""
+        if self._reader is None:  # the executor's callback offers it
+            with self._cond:
+                self._cond.wait_for(lambda: ready() or not self._running, timeout=timeout)
+            return
+        deadline = time.monotonic() + timeout
+        while self._running:
+            with self._cond:
+                if ready():
+                    return
+            rest = deadline - time.monotonic()
+            if rest <= 0:
+                return
+            for _, msg, _ in self._reader.take(min(rest, StopRequests.PERIOD)):
+                self._on_feedforward(msg)
 
     def _publish(self, k: int, u: np.ndarray, ff_trial: int, stale: bool) -> None:
         result = self.truth.run_trial(u)
@@ -337,7 +366,8 @@ def _stop(node: PlantNode, stop: StopRequests) -> None:
 def run(default_plant: str = "lag", node_name: str = "plant", axis: str | None = None, args=None) -> int:
     """Run one plant node until stopped, done (exit_when_done) or failed; the exit status."""
     stop = StopRequests()
-    return run_node(node_name, lambda: PlantNode(default_plant, node_name, axis), lambda node: _spin(node, stop),
+    return run_node(node_name, lambda: PlantNode(default_plant, node_name, axis, thread_reader=True),
+                    lambda node: _spin(node, stop),
                     finish=lambda node: _stop(node, stop), args=args, errors=(*STARTUP_ERRORS, RuntimeError), stop=stop)
 
 

@@ -16,7 +16,9 @@ its full name (``/fleet/c000/learner``, ``/fleet/c000/plant``; ilc_nodes.graph_s
 Every node of a host spins in one executor: a SingleThreadedExecutor by default, a
 MultiThreadedExecutor, or rclpy's experimental EventsExecutor (C++; less CPU per trial, but
 whole learner hosts stopped taking trials in K = 64 runs here, docs/nodes.md); the Python
-executors rebuild their wait set over every node's entities at each wake-up. bench/bench_fleet.py
+executors rebuild their wait set over every node's entities at each wake-up. The executor also
+takes each node's Trial / Feedforward messages (a node alone in its process takes them in its
+trial thread, ilc_topics.thread_reader, which the EventsExecutor would not leave them to). bench/bench_fleet.py
 measures the three.
 After start-up a learner logs warnings and errors only (a fleet's per-trial lines are noise
 next to its learning_status topics); ``--log-trials`` keeps its INFO line per trial. A bad parameter of any node is a

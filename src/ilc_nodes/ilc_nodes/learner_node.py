@@ -9,6 +9,8 @@ guard_patience, guard_growth, converge_tolerance, state_file ('' = no persistenc
 max_trial_jump (how far ahead of the expected index a trial may be; the trial index rule is in
 ilc_nodes.learning). Services: ~/reset (std_srvs/Trigger), ~/hold (std_srvs/SetBool).
 
+A trial thread of the node takes the Trials itself (ilc_topics.thread_reader), the executor serves the
+parameters and services; in a fleet host the executor's callback takes them (ilc_nodes.fleet).
 A Trial is first judged by its index, plant name, sample time and array lengths, before any array
 is copied; a rejected trial is logged at ERROR with its reason (a copy of a processed trial at
 INFO) and nothing is published from it; a failed update republishes the last good feedforward.

@@ -240,9 +240,7 @@ def main(args=None):
     def spin(node: LearnerNode) -> None:
         executor = SingleThreadedExecutor()  # the services and timers; the trial thread takes the Trials
         executor.add_node(node)
-        trials.append(threading.Thread(target=node.take_trials, args=(stop.stop.is_set,), name="trials",
-                                       daemon=True))
-        trials[0].start()
+        trials.append(stop.start_worker(node.take_trials, "trials", stop.stop.is_set))
         stop.spin(executor, lambda: not trials[0].is_alive())  # finish ends the trial thread, saves, delivers
         if node.failure is not None:
             raise node.failure

@@ -27,9 +27,9 @@ class StopRequests:
     """SIGINT and SIGTERM as events, in place of rclpy's handler (which shuts the context down at once).
 
     The first request sets ``stop``; while ``interrupting`` (the default: a node being built or waiting at
-    start-up) it also raises KeyboardInterrupt, as Ctrl-C does. ``spin`` clears ``interrupting``: from then
-    on a stop ends the spin and the node delivers what it published (``deliver``). A second request sets
-    ``again``: cut the clean stop short.
+    start-up) it also raises KeyboardInterrupt, as Ctrl-C does. ``start_worker`` and ``spin`` clear
+    ``interrupting``: from then on a stop ends the spin and the node delivers what it published
+    (``deliver``). A second request sets ``again``: cut the clean stop short.
     """
 
     PERIOD = 0.1  # [s] how often ``spin`` looks at the request
@@ -49,6 +49,14 @@ class StopRequests:
         self.stop.set()
         if self.interrupting:
             raise KeyboardInterrupt
+
+    def start_worker(self, target: Callable, name: str, *args) -> threading.Thread:
+        """Start a thread of the running node (its trial thread): from here a stop no longer interrupts, so
+        the thread is started whole and the node's finish can end and join it."""
+        self.interrupting = False
+        thread = threading.Thread(target=target, args=args, name=name, daemon=True)
+        thread.start()
+        return thread
 
     def spin(self, executor, done: Callable[[], bool] = lambda: False) -> None:
         """Spin ``executor`` until a stop request or ``done()``; a stop no longer interrupts from here."""

@@ -350,8 +350,7 @@ def _spin(node: PlantNode, stop: StopRequests) -> int:
     node.fetch_pulse()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    node.worker = threading.Thread(target=node.loop, name="trials", daemon=True)
-    node.worker.start()
+    node.worker = stop.start_worker(node.loop, "trials")
     stop.spin(executor, lambda: node.finished.is_set() and (node.failure or node.exit_when_done))
     return 1 if node.failure else 0
 

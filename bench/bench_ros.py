@@ -45,12 +45,11 @@ def bench_graph(plant, law, trials, env, work, monitor, with_logger=True):
     """One run of the graph. The bench observes only LearningStatus (150 B per trial): a reader of the
     48 kB Trial here would be one more subscriber the plant waits for and one more process on the 2
     cores. The stamps of Trial and Feedforward come from the logger's bag afterwards (with_logger)."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
     from ilc_msgs.msg import LearningStatus
+    from ilc_nodes.answers import STATUS
+    from ilc_nodes.trial_logger_node import subscription_qos
 
-    every_status = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.TRANSIENT_LOCAL)  # a lagging bench loses none
+    every_status = subscription_qos(STATUS)  # keep-all, as the logger reads: a lagging bench loses none
 
     sim_ms = truth_trial_ms(plant)  # just before the graph: the machine's load varies
     ns = f"/{plant}"

@@ -5,11 +5,13 @@ parameter and type-description services, QoS event handlers) at each wake-up, an
 (a guard condition is triggered when a callback's task starts and again when it ends): ~2 x 0.2 ms of
 Python per message (docs/speed.md, 'The ROS loop'). A node whose per-trial messages are awaited by one
 thread anyway (the plant's and the learner's trial thread, the logger's reader) takes them here: one wait
-set over these subscriptions and their QoS event handlers, then ``take_message`` until they are empty.
+set over these subscriptions and their QoS event handlers, then ``take_message``, one message per
+subscription and call.
 
 The subscriptions are ordinary ones of the node (graph, QoS, remapping, ``ros2 topic info`` as before).
 Their callback group lets no Python executor run them or their event handlers: the executor spinning the
-node's services and timers leaves them to the reader, which runs the event callbacks itself (rclpy's
+node's services and timers leaves them to the reader, which runs the event callbacks itself (when it
+waits, and at least every EVENT_PERIOD while messages keep it from waiting; rclpy's
 defaults, e.g. the incompatible-QoS warning, or the node's own, e.g. message lost). In an executor's wait
 set the event handlers are ready while a message waits for the reader, and the executor spun through
 them holding the GIL (measured: ~15 trials/s instead of ~500). rclpy's EventsExecutor (C++) does not ask
@@ -24,6 +26,8 @@ import time
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+EVENT_PERIOD = 0.1  # [s] longest time between two looks at the event handlers while messages keep coming
 
 
 class _NotExecuted(CallbackGroup):
@@ -54,6 +58,7 @@ class ThreadReader:
         self._subscriptions: list = []
         self._keys: dict = {}
         self._wait_set = None  # rebuilt when a subscription is added
+        self._next_events = 0.0  # when ``take`` looks at the event handlers even if it need not wait
 
     def subscribe(self, msg_type, topic: str, qos, raw: bool = False, event_callbacks=None, key=None):
         """A subscription read by ``take`` (arguments as for ``Node.create_subscription``); ``take`` names
@@ -68,15 +73,21 @@ class ThreadReader:
         return sub
 
     def take(self, timeout: float) -> list:
-        """(key, message, info) of what was received so far; if nothing was, of what arrives within
-        ``timeout`` [s]. ``info``: rclpy's message info (source and received timestamps [ns])."""
-        taken = self._take_all()
-        if taken or timeout <= 0:
-            return taken
-        self._wait(timeout)
-        return self._take_all()
+        """(key, message, info) of the oldest message of each subscription that has one; if none has, of
+        what arrives within ``timeout`` [s]. ``info``: rclpy's message info (source and received timestamps
+        [ns]). One per subscription and call: a backlog stays in the middleware, whose history bounds it
+        (and, keep-all, holds the publishers back), never in a list here."""
+        taken = self._take_one_each()
+        if not taken and timeout > 0:
+            self._wait(timeout)
+            return self._take_one_each()
+        if time.monotonic() >= self._next_events:  # a busy reader never waits: still run the ready events
+            self._wait(0.0)
+        return taken
 
     def _wait(self, timeout: float) -> None:
+        """Wait (at most ``timeout`` [s]) for a message or an event; run the event handlers that are ready."""
+        self._next_events = time.monotonic() + EVENT_PERIOD
         with self._lock:
             subs = self._subscriptions
             if self._wait_set is None:
@@ -100,14 +111,15 @@ class ThreadReader:
             if handler.is_ready(wait_set):
                 _run_event(handler)
 
-    def _take_all(self) -> list:
+    def _take_one_each(self) -> list:
         with self._lock:
             subs, keys = self._subscriptions, self._keys
         taken = []
         for sub in subs:
             with sub.handle:
-                while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
-                    taken.append((keys[sub], got[0], got[1]))
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            if got is not None:
+                taken.append((keys[sub], got[0], got[1]))
         return taken
 
 

@@ -41,6 +41,10 @@ from ilc_nodes.answers import ANSWER_OFFSET, FEEDFORWARD, STATUS, TRIAL, Answers
 from ilc_nodes.bag import COMPRESSION, BagWriteError, BagWriter, qos_yaml
 
 TYPES = (TRIAL, FEEDFORWARD, STATUS)
+# [s] the reader, woken by a message, lets this pass before it takes on: what comes meanwhile (the loop's
+# next messages) is taken without a wake-up per message, which took CPU from the plant and the learner
+# (docs/speed.md, 'The ROS loop'); the middleware's keep-all history holds it.
+GATHER = 0.01
 SPECS = [
     Param("output", "", "bag directory (must not exist or be empty); '' = ilc_log_<UTC time>"),
     Param("topics", [""], "topics to record; [''] = every Trial / Feedforward / LearningStatus topic discovered"),
@@ -144,7 +148,7 @@ class TrialLoggerNode(Node):
     def _read_loop(self) -> None:
         try:
             while self._reading.is_set():
-                for cid, data, info in self.reader.take(0.05):
+                for cid, data, info in self.reader.take(0.05, gather=GATHER):
                     self._on_message(cid, data, info)
         except Exception as exc:  # noqa: BLE001 - a dead reader must end the node, never record nothing quietly
             self.get_logger().error(f"the reader stopped: {type(exc).__name__}: {exc}; the logger stops")

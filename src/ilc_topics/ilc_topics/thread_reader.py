@@ -72,15 +72,21 @@ class ThreadReader:
             self._wait_set = None
         return sub
 
-    def take(self, timeout: float) -> list:
+    def take(self, timeout: float, gather: float = 0.0) -> list:
         """(key, message, info) of the oldest message of each subscription that has one; if none has, of
-        what arrives within ``timeout`` [s]. ``info``: rclpy's message info (source and received timestamps
-        [ns]). One per subscription and call: a backlog stays in the middleware, whose history bounds it
-        (and, keep-all, holds the publishers back), never in a list here."""
+        what arrives within ``timeout`` [s]; then, if the wait brought a message, ``gather`` [s] pass before
+        it is handed out (for a reader that need not answer at once, the logger: what arrives meanwhile is
+        taken by the next calls without a wake-up per message).
+        ``info``: rclpy's message info (source and received timestamps [ns]). One per subscription and
+        call: a backlog stays in the middleware, whose history bounds it (and, keep-all, holds the
+        publishers back), never in a list here."""
         taken = self._take_one_each()
         if not taken and timeout > 0:
             self._wait(timeout)
-            return self._take_one_each()
+            taken = self._take_one_each()
+            if taken and gather > 0:
+                time.sleep(gather)
+            return taken
         if time.monotonic() >= self._next_events:  # a busy reader never waits: still run the ready events
             self._wait(0.0)
         return taken

@@ -1,19 +1,23 @@
 """ROS loop benchmark (issue 15): printhead + ILILC through ROS, with and without the logger; prints ONE JSON object.
 
-1. The graph (separate processes, Fast DDS on localhost, private domain): trials/s end to end; the
-   learner latency from the plant publishing Trial k to the learner publishing Feedforward k+1
-   (header stamps, one system clock: one DDS hop, deserialisation, validation, the law update,
-   publishing); plant_ms, Feedforward k+1 published -> Trial k+1 published (one hop and the
-   simulated trial). Once with the trial logger recording, once without.
-2. The offline loop of the same plant and law in this process (`ilc experiment`'s loop):
-   trials/s, the baseline the ROS loop is compared with (target >= 0.6 x).
-3. A breakdown of one trial's work measured in this process: truth simulation, law update,
-   Trial (de)serialisation of the N-sample message, the learner's validation, the error metrics;
-   the rest of the trial period is the two DDS hops and the nodes' Python overhead.
-4. dds_round_trip: the middleware's floor, two bare rclpy processes (SingleThreadedExecutor, Trial
+1. The graph (separate processes, Fast DDS on localhost, private domain), watched by no process of the
+   bench's while it runs: trials/s end to end (from the plant's Trial stamps in the logger's bag; without
+   the logger, from the rcutils stamps of the learner's per-trial log lines); from the bag, the learner
+   latency from the plant publishing Trial k to the learner publishing Feedforward k+1 (header stamps, one
+   system clock: one DDS hop, deserialisation, validation, the law update, publishing) and plant_ms,
+   Feedforward k+1 published -> Trial k+1 published (one hop and the simulated trial). Once with the trial
+   logger recording, once without.
+2. The floor (bench/ros_floor.py): the same simulation and update alone through bare rclpy nodes, in two
+   processes and in one, each with the logger and without; no rclpy layout of the nodes' work is faster.
+3. The offline loop of the same plant and law in this process (`ilc experiment`'s loop, setup excluded),
+   before the graphs and after the floors: the ratios are against the mean of the two (the machine's
+   speed drifts); the target is ros_over_offline >= 0.6.
+4. A breakdown of one trial's work measured in this process: truth simulation, law update,
+   Trial (de)serialisation of the N-sample message, the learner's validation, the error metrics.
+5. dds_round_trip: the middleware's floor, two bare rclpy processes (SingleThreadedExecutor, Trial
    QoS) echoing an N-sample Trial: round-trip ms (two hops, no work), p50 and p95 of 500.
 
-The trial logger's own throughput is bench/bench_logger.py's.
+Progress goes to stderr, the JSON to stdout. The trial logger's own throughput is bench/bench_logger.py's.
 
 Usage: python bench/bench_ros.py [--trials K]   (--echo / --ping: the round trip's two processes)
 """
@@ -24,6 +28,7 @@ import argparse
 import json
 import os
 import pathlib
+import re
 import subprocess
 import sys
 import tempfile
@@ -41,61 +46,70 @@ def start(node, ns, params, env, log):
                             stderr=subprocess.STDOUT, start_new_session=True)
 
 
-def bench_graph(plant, law, trials, env, work, monitor, with_logger=True):
-    """One run of the graph. The bench observes only LearningStatus (150 B per trial): a reader of the
-    48 kB Trial here would be one more subscriber the plant waits for and one more process on the 2
-    cores. The stamps of Trial and Feedforward come from the logger's bag afterwards (with_logger)."""
-    from ilc_msgs.msg import LearningStatus
-    from ilc_nodes.answers import STATUS
-    from ilc_nodes.trial_logger_node import subscription_qos
-
-    every_status = subscription_qos(STATUS)  # keep-all, as the logger reads: a lagging bench loses none
-
+def bench_graph(plant, law, trials, env, work, with_logger=True):
+    """One run of the graph, observed by no process of the bench's (an observer would be one more process on
+    the 2 cores and one more reader the learner publishes to): the plant exits after ``trials`` trials. The
+    rate comes from the plant's Trial stamps in the logger's bag (with_logger) or from the learner's per-trial
+    log lines (their rcutils time stamps); the latencies from the bag."""
     sim_ms = truth_trial_ms(plant)  # just before the graph: the machine's load varies
     ns = f"/{plant}"
-    status = monitor.subscribe(f"{ns}/learning_status", LearningStatus, every_status)
     logger = start("trial_logger", "", {"output": str(work / "graph_bag")}, env, work / "graph_logger.log") \
         if with_logger else None
     nodes = [logger] if logger else []
     try:
         nodes.append(start("learner", ns, {"model": plant, "law": law}, env, work / "graph_learner.log"))
-        monitor.wait_for(lambda: status.get_publisher_count() > 0, 120, "learner")
-        nodes.append(start("plant", ns, {"plant": plant, "n_trials": trials,
+        nodes.append(start("plant", ns, {"plant": plant, "n_trials": trials, "exit_when_done": True,
                                          "wait_for_subscribers": 2 if with_logger else 1, "feedforward_timeout": 10.0},
                            env, work / "graph_plant.log"))
-        monitor.wait_for(lambda: len(monitor.messages(f"{ns}/learning_status")) >= trials, 60 + trials, "all trials")
+        if nodes[-1].wait(timeout=120 + trials) != 0:
+            raise RuntimeError(f"the plant failed: {(work / 'graph_plant.log').read_text()[-2000:]}")
     finally:  # a failed run leaves no node behind: plant, learner, then the logger
         for p in reversed(nodes):
             stop_process(p, timeout=30)
-    statuses = monitor.messages(f"{ns}/learning_status")
-    t_status = sorted(stamp(m) for m in statuses)  # the learner's stamps [s], one per trial
-    span = t_status[-1] - t_status[0]
-    upd = np.array([s.update_seconds for s in statuses]) * 1e3
-    out = {"plant": plant, "law": law, "trials": trials,
-           "trials_per_second": (len(t_status) - 1) / span if span > 0 else None, "truth_trial_ms": sim_ms,
-           "law_update_ms_p95": float(np.percentile(upd, 95)),
+    out = {"plant": plant, "law": law, "trials": trials, "truth_trial_ms": sim_ms,
            "stale_trials": (work / "graph_plant.log").read_text().count("(stale)")}
     if with_logger:
         out.update(bag_timing(work / "graph_bag", ns))
+    else:
+        out["trials_per_second"] = rate(learner_log_stamps(work / "graph_learner.log"))
     return out
 
 
+LOG_FORMAT = "[{severity}] [{time}] [{name}]: {message}"  # rcutils' default console format, set for the nodes
+TRIAL_LINE = re.compile(r"^\[INFO\] \[(\d+\.\d+)\] \[[^\]]*learner\]: trial (\d+): NRMSE")
+
+
+def learner_log_stamps(log) -> list[float]:
+    """The rcutils time stamps [s] of the learner's per-trial log lines, one per trial."""
+    return [float(m.group(1)) for m in map(TRIAL_LINE.match, log.read_text().splitlines()) if m]
+
+
+def rate(stamps) -> float:
+    """Trials/s from one time stamp [s] per trial: first to last."""
+    stamps = sorted(stamps)
+    return (len(stamps) - 1) / (stamps[-1] - stamps[0])
+
+
 def bag_timing(bag, ns) -> dict:
-    """From the logger's bag: the learner latency (Trial k published -> Feedforward k+1 published) and
-    plant_ms (Feedforward k+1 published -> Trial k+1 published), by header stamps (one system clock)."""
+    """From the logger's bag: the rate (Trial stamps), the learner latency (Trial k published -> Feedforward k+1
+    published), plant_ms (Feedforward k+1 published -> Trial k+1 published), by header stamps (one system
+    clock), and the learner's update times (LearningStatus)."""
     from ilc_nodes.bag import deserializer, read_bag
 
-    decode, t_trial, t_ff = deserializer(), {}, {}
+    decode, t_trial, t_ff, upd = deserializer(), {}, {}, []
     for m in read_bag(bag).messages:
         if m.topic in (f"{ns}/trial", f"{ns}/feedforward"):
             msg = decode(m.msgtype, m.data)
             (t_trial if m.topic.endswith("/trial") else t_ff).setdefault(int(msg.trial), stamp(msg))
+        elif m.topic == f"{ns}/learning_status":
+            upd.append(1e3 * decode(m.msgtype, m.data).update_seconds)
     ks = sorted(t_trial)
     lat = np.array([t_ff[k + 1] - t_trial[k] for k in ks if k + 1 in t_ff]) * 1e3
     plant_ms = np.array([t_trial[k + 1] - t_ff[k + 1] for k in ks if k + 1 in t_ff and k + 1 in t_trial]) * 1e3
-    return {"logged_trials": len(ks), "latency_ms_p50": float(np.percentile(lat, 50)),
-            "latency_ms_p95": float(np.percentile(lat, 95)), "latency_ms_max": float(lat.max()),
-            "plant_ms_p50": float(np.percentile(plant_ms, 50))}
+    return {"logged_trials": len(ks), "trials_per_second": rate(t_trial.values()),
+            "law_update_ms_p95": float(np.percentile(upd, 95)),
+            "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p95": float(np.percentile(lat, 95)),
+            "latency_ms_max": float(lat.max()), "plant_ms_p50": float(np.percentile(plant_ms, 50))}
 
 
 def stamp(msg) -> float:
@@ -119,11 +133,16 @@ def truth_trial_ms(plant, repeats=5):
 
 
 def offline_rate(plant, law, trials):
-    """Trials/s of the offline loop (sim_plants.experiment.run_experiment) in this process."""
-    from sim_plants.experiment import run_experiment
+    """Trials/s of the offline loop (sim_plants.trial_loop.run_trials, `ilc experiment`'s loop) in this
+    process, its setup (law, truth) excluded as the graph's start-up is."""
+    from sim_plants.registry import get_setup
+    from sim_plants.trial_loop import run_trials
 
+    setup = get_setup(plant)
+    r = setup.reference()
+    learner, truth = setup.make_law(law, r), setup.truth(r, seed=0)
     t0 = time.perf_counter()
-    run_experiment(plant, law, trials)
+    run_trials(truth, learner, r, trials)
     return trials / (time.perf_counter() - t0)
 
 
@@ -217,6 +236,34 @@ def dds_round_trip(n: int, env) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def floor_loop(trials, layout, with_logger, env, work) -> float:
+    """Trials/s of bench/ros_floor.py's floor loop: ``layout`` "two" (processes) or "one" (process)."""
+    floor = [sys.executable, str(pathlib.Path(__file__).with_name("ros_floor.py"))]
+    readers = 2 if with_logger else 1
+    helpers = [start("trial_logger", "", {"output": str(work / f"floor_{layout}_bag")}, env,
+                     work / f"floor_{layout}_logger.log")] if with_logger else []
+    try:
+        if layout == "two":
+            helpers.append(subprocess.Popen(floor + ["learner"], env=env, start_new_session=True))
+        role = "plant" if layout == "two" else "both"
+        out = subprocess.run(floor + [role, str(trials), str(readers)], env=env, capture_output=True, text=True,
+                             timeout=120 + trials, check=True)
+    finally:
+        for p in reversed(helpers):
+            stop_process(p, timeout=30)
+    return json.loads(out.stdout.strip().splitlines()[-1])["trials_per_second"]
+
+
+def progress(text: str) -> None:
+    print(f"bench_ros: {text}", file=sys.stderr, flush=True)
+
+
+def fresh_env(work) -> dict:
+    """A private domain, the nodes' logs under ``work``, rcutils' default console format."""
+    return dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()), PYTHONUNBUFFERED="1", ROS_LOG_DIR=str(work / "log"),
+                RCUTILS_CONSOLE_OUTPUT_FORMAT=LOG_FORMAT)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=200)
@@ -226,32 +273,38 @@ def main():
     if args.echo or args.ping:
         round_trip_node("echo" if args.echo else "ping", args.echo or args.ping)
         return
-    from ilc_nodes.monitor import Monitor
-
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    plant, law = "printhead", "ililc"
-    runs = {}
-    for label, with_logger in (("with_logger", True), ("without_logger", False)):
-        domain = free_domain_id()
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
-        with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp:
-            work = pathlib.Path(tmp)
-            os.environ["ROS_LOG_DIR"] = env["ROS_LOG_DIR"] = str(work / "ros_log")
-            monitor = Monitor(domain, "bench_monitor")
-            try:
-                runs[label] = bench_graph(plant, law, args.trials, env, work, monitor, with_logger)
-            finally:
-                monitor.close()
-    offline = offline_rate(plant, law, args.trials)
+    plant, law, loggers = "printhead", "ililc", (("with_logger", True), ("without_logger", False))
+    progress(f"offline loop, {args.trials} trials")
+    offline = [offline_rate(plant, law, args.trials)]
+    runs, floor = {}, {"two_processes": {}, "one_process": {}}
+    with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp:
+        work = pathlib.Path(tmp)
+        for label, with_logger in loggers:
+            progress(f"graph {label}, {args.trials} trials")
+            (work / label).mkdir()
+            runs[label] = bench_graph(plant, law, args.trials, fresh_env(work / label), work / label, with_logger)
+        for layout, key in (("two", "two_processes"), ("one", "one_process")):
+            for label, with_logger in loggers:
+                progress(f"floor, {key}, {label}, {args.trials} trials")
+                (work / f"{key}_{label}").mkdir()
+                floor[key][label] = floor_loop(args.trials, layout, with_logger, fresh_env(work / f"{key}_{label}"),
+                                               work / f"{key}_{label}")
+    progress("offline loop again, then the breakdown and the DDS round trip")
+    offline.append(offline_rate(plant, law, args.trials))
     breakdown_figures = breakdown(plant, law)
     n = breakdown_figures["n_samples"]
     round_trip = dds_round_trip(n, dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id())))
-    ros = runs["with_logger"]["trials_per_second"] or 0.0
+    base = float(np.mean(offline))  # the machine's speed drifts: the mean of a run before and one after
+    ros = runs["with_logger"]["trials_per_second"]
     out = {"bench": "ros", "cpu_count": os.cpu_count(), "load_average": os.getloadavg(), "graph": runs,
-           "offline_trials_per_second": offline, "ros_over_offline": ros / offline, "breakdown": breakdown_figures,
-           "dds_round_trip_ms": round_trip,
+           "floor_trials_per_second": floor,
+           "offline_trials_per_second": offline, "ros_over_offline": ros / base,
+           "without_logger_over_offline": runs["without_logger"]["trials_per_second"] / base,
+           "floor_over_offline": {k: {label: v / base for label, v in f.items()} for k, f in floor.items()},
+           "breakdown": breakdown_figures, "dds_round_trip_ms": round_trip,
            "targets": {"trials_per_second": 100, "ros_over_offline": 0.6},
-           "meets": {"trials_per_second": ros >= 100, "ros_over_offline": ros / offline >= 0.6}}
+           "meets": {"trials_per_second": ros >= 100, "ros_over_offline": ros / base >= 0.6}}
     json.dump(out, sys.stdout)
     sys.stdout.write("\n")
 

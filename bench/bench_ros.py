@@ -8,7 +8,8 @@
    Feedforward k+1 published -> Trial k+1 published (one hop and the simulated trial). Once with the trial
    logger recording, once without.
 2. The floor (bench/ros_floor.py): the same simulation and update alone through bare rclpy nodes, in two
-   processes and in one, each with the logger and without; no rclpy layout of the nodes' work is faster.
+   processes and in one, each with the logger and without, and in one process with the logger's node
+   inside it too; no rclpy layout of the nodes' work is faster.
 3. The offline loop of the same plant and law in this process (`ilc experiment`'s loop, setup excluded),
    before the graphs and after the floors: the ratios are against the mean of the two (the machine's
    speed drifts); the target is ros_over_offline >= 0.6.
@@ -237,17 +238,19 @@ def dds_round_trip(n: int, env) -> dict:
 
 
 def floor_loop(trials, layout, with_logger, env, work) -> float:
-    """Trials/s of bench/ros_floor.py's floor loop: ``layout`` "two" (processes) or "one" (process)."""
+    """Trials/s of bench/ros_floor.py's floor loop: ``layout`` "two" (processes), "one" (process) or "all" (the
+    logger in that process too: with_logger only)."""
     floor = [sys.executable, str(pathlib.Path(__file__).with_name("ros_floor.py"))]
     readers = 2 if with_logger else 1
     helpers = [start("trial_logger", "", {"output": str(work / f"floor_{layout}_bag")}, env,
-                     work / f"floor_{layout}_logger.log")] if with_logger else []
+                     work / f"floor_{layout}_logger.log")] if with_logger and layout != "all" else []
     try:
         if layout == "two":
             helpers.append(subprocess.Popen(floor + ["learner"], env=env, start_new_session=True))
-        role = "plant" if layout == "two" else "both"
-        out = subprocess.run(floor + [role, str(trials), str(readers)], env=env, capture_output=True, text=True,
-                             timeout=120 + trials, check=True)
+        args = {"two": ["plant"], "one": ["both"], "all": ["all"]}[layout] + [str(trials), str(readers)]
+        if layout == "all":
+            args.append(str(work / "floor_all_bag"))
+        out = subprocess.run(floor + args, env=env, capture_output=True, text=True, timeout=120 + trials, check=True)
     finally:
         for p in reversed(helpers):
             stop_process(p, timeout=30)
@@ -277,15 +280,15 @@ def main():
     plant, law, loggers = "printhead", "ililc", (("with_logger", True), ("without_logger", False))
     progress(f"offline loop, {args.trials} trials")
     offline = [offline_rate(plant, law, args.trials)]
-    runs, floor = {}, {"two_processes": {}, "one_process": {}}
+    runs, floor = {}, {"two_processes": {}, "one_process": {}, "one_process_logger_inside": {}}
     with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp:
         work = pathlib.Path(tmp)
         for label, with_logger in loggers:
             progress(f"graph {label}, {args.trials} trials")
             (work / label).mkdir()
             runs[label] = bench_graph(plant, law, args.trials, fresh_env(work / label), work / label, with_logger)
-        for layout, key in (("two", "two_processes"), ("one", "one_process")):
-            for label, with_logger in loggers:
+        for layout, key in (("two", "two_processes"), ("one", "one_process"), ("all", "one_process_logger_inside")):
+            for label, with_logger in loggers[:1] if layout == "all" else loggers:
                 progress(f"floor, {key}, {label}, {args.trials} trials")
                 (work / f"{key}_{label}").mkdir()
                 floor[key][label] = floor_loop(args.trials, layout, with_logger, fresh_env(work / f"{key}_{label}"),

@@ -7,11 +7,13 @@ metrics, LearningStatus, per-trial log line or AckWindow. So no layout of rclpy 
 can run faster than this on the same machine. Two layouts:
 
 - ``two``: plant and learner in two processes (as the real nodes run);
-- ``one``: both nodes in one process, a thread each (one rclpy context: Fast DDS delivers in process).
+- ``one``: both nodes in one process, a thread each (one rclpy context: Fast DDS delivers in process);
+- ``all``: as ``one``, with the trial logger's node in that process too (its threads and an executor).
 
-Usage (bench_ros.py starts these): python bench/ros_floor.py learner | plant K READERS | both K READERS
--- ``plant`` and ``both`` run K trials once READERS subscribers read the Trial topic (the learner, plus the
-trial logger if it runs) and print {"trials_per_second": ...} (all K trials, first to last publish).
+Usage (bench_ros.py starts these): python bench/ros_floor.py learner | plant K READERS | both K READERS |
+all K READERS BAG -- ``plant``, ``both`` and ``all`` run K trials once READERS subscribers read the Trial
+topic (the learner, plus the trial logger if it runs) and print {"trials_per_second": ...} (all K trials,
+first to last publish).
 """
 
 from __future__ import annotations
@@ -102,12 +104,13 @@ class FloorPlant:
 
 def main(argv: list[str]) -> None:
     import rclpy
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     from sim_plants.registry import get_setup
 
     role = argv[0]
-    rclpy.init()
+    # "all": the trial logger runs in this process too, recording to argv[3]
+    rclpy.init(args=["--ros-args", "-p", f"output:={argv[3]}"] if role == "all" else None)
     setup = get_setup(PLANT)
     reference = setup.reference()
     stop = threading.Event()
@@ -118,18 +121,33 @@ def main(argv: list[str]) -> None:
         except (KeyboardInterrupt, ExternalShutdownException):
             return
     trials, readers = int(argv[1]), int(argv[2])
-    if role == "both":
+    threads, logger = [], None
+    if role in ("both", "all"):
         learner = FloorLearner(rclpy.create_node("floor_learner", namespace=NAMESPACE), setup, reference)
-        thread = threading.Thread(target=learner.run, args=(stop.is_set,), name="floor_learner", daemon=True)
+        threads.append(threading.Thread(target=learner.run, args=(stop.is_set,), name="floor_learner"))
+    if role == "all":
+        from ilc_nodes.trial_logger_node import TrialLoggerNode
+
+        logger, executor = TrialLoggerNode(), SingleThreadedExecutor()  # spins its topic discovery
+        executor.add_node(logger)
+        threads.append(threading.Thread(target=spin_until, args=(executor, stop), name="floor_logger_executor"))
+    for thread in threads:
         thread.start()
     plant = FloorPlant(rclpy.create_node("floor_plant", namespace=NAMESPACE), setup, reference)
     try:
         rate = plant.run(trials, readers)
     finally:
         stop.set()
-        if role == "both":
-            thread.join()  # out of its wait before the interpreter ends
+        for thread in threads:
+            thread.join()  # out of their waits before the interpreter ends
+        if logger is not None:
+            logger.finish()
     print(json.dumps({"trials_per_second": rate}))
+
+
+def spin_until(executor, stop: threading.Event) -> None:
+    while not stop.is_set():
+        executor.spin_once(timeout_sec=0.1)
 
 
 if __name__ == "__main__":

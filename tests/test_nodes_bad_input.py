@@ -82,6 +82,8 @@ def test_learner_rejects_bad_trials_and_keeps_running(procs, monitor, tmp_path):
 
 
 def test_plant_rejects_bad_feedforward(procs, monitor, tmp_path):
+    """Wrong length, a NaN sample, and after its last trial (staying up) a foreign plant's Feedforward: each
+    refused with its reason in the log."""
     from ilc_topics.qos import FEEDFORWARD_QOS, TRIAL_QOS
 
     from ilc_msgs.msg import Feedforward, Trial
@@ -107,6 +109,12 @@ def test_plant_rejects_bad_feedforward(procs, monitor, tmp_path):
     for msg in monitor.messages("/p/trial"):  # neither bad input was applied
         assert msg.stale and msg.feedforward_trial == -1
         np.testing.assert_array_equal(np.frombuffer(msg.input), np.zeros(200))
+    monitor.wait_for(lambda: "2 trials done; staying up" in log.read_text(), 30, "done")
+    foreign = Feedforward()
+    foreign.plant, foreign.trial, foreign.sample_time, foreign.input = "other", 2, 1e-3, to_array(np.ones(200))
+    ff_pub.publish(foreign)  # after the last trial: still judged
+    monitor.wait_for(lambda: "rejected feedforward for trial 2: feedforward is for plant 'other'" in log.read_text(),
+                     30, "rejection after the last trial")
     assert plant.poll() is None
 
 

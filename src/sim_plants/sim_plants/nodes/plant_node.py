@@ -233,6 +233,8 @@ class PlantNode(Node):
                     self._cond.wait_for(lambda: not self._running, timeout=rest)
         if self._running:
             self._done()
+        while self._running and not self.exit_when_done and self._reader is not None:  # staying up: a
+            self._receive(lambda: False, StopRequests.PERIOD)  # Feedforward is still judged, QoS events run
 
     def _first_trial(self) -> int:
         """The index of the first trial: start_trial, or the learner's latest Feedforward (item 7)."""
@@ -334,7 +336,8 @@ class PlantNode(Node):
     def _done(self) -> None:
         if not self.exit_when_done:
             self.get_logger().info(f"plant {self.plant}: {self.trials_done} trials done; staying up (its Trial "
-                                   "history serves a late learner or logger; exit_when_done:=true exits)")
+                                   "history serves a late learner or logger, a Feedforward is still judged; "
+                                   "exit_when_done:=true exits)")
             return
         missing = deliver([self.pub], self.timeout)
         self.get_logger().info(f"plant {self.plant}: {self.trials_done} trials done; exiting"

@@ -77,7 +77,7 @@ def bench_graph(plant, law, trials, env, work, with_logger=True):
 
 
 LOG_FORMAT = "[{severity}] [{time}] [{name}]: {message}"  # rcutils' default console format, set for the nodes
-TRIAL_LINE = re.compile(r"^\[INFO\] \[(\d+\.\d+)\] \[[^\]]*learner\]: trial (\d+): NRMSE")
+TRIAL_LINE = re.compile(r"^\[INFO\] \[(\d+\.\d+)\] \[[^\]]*learner\]: trial \d+: NRMSE")
 
 
 def learner_log_stamps(log) -> list[float]:

@@ -4,7 +4,7 @@ A floor plant runs the printhead truth simulation on each Feedforward it takes a
 floor learner runs the ILILC update on each Trial and publishes the next Feedforward. Both use the nodes'
 QoS and their reader (ilc_topics.thread_reader) and nothing else of them: no validation, divergence guard,
 metrics, LearningStatus, per-trial log line or AckWindow. So no layout of rclpy nodes doing the nodes' work
-can run faster than this on the same machine. Two layouts:
+can run faster than this on the same machine. Three layouts:
 
 - ``two``: plant and learner in two processes (as the real nodes run);
 - ``one``: both nodes in one process, a thread each (one rclpy context: Fast DDS delivers in process);
@@ -36,7 +36,7 @@ class FloorLearner:
 
         from ilc_msgs.msg import Feedforward, Trial
 
-        self.node, self._Feedforward = node, Feedforward
+        self.node, self._Feedforward, self.sample_time = node, Feedforward, float(setup.sample_time)
         self.law = setup.make_law(LAW, reference)
         self.pub = node.create_publisher(Feedforward, "feedforward", FEEDFORWARD_QOS)
         self.reader = ThreadReader(node)
@@ -47,7 +47,7 @@ class FloorLearner:
 
         msg = self._Feedforward()
         msg.header.stamp = self.node.get_clock().now().to_msg()
-        msg.plant, msg.trial, msg.sample_time, msg.input = PLANT, trial, 1e-3, to_array(u)
+        msg.plant, msg.trial, msg.sample_time, msg.input = PLANT, trial, self.sample_time, to_array(u)
         self.pub.publish(msg)
 
     def run(self, stopped) -> None:
@@ -72,7 +72,7 @@ class FloorPlant:
 
         from ilc_msgs.msg import Feedforward, Trial
 
-        self.node, self._Trial = node, Trial
+        self.node, self._Trial, self.sample_time = node, Trial, float(setup.sample_time)
         self.truth = setup.truth(reference, seed=0)
         self.reference = to_array(reference)
         self.pub = node.create_publisher(Trial, "trial", TRIAL_QOS)
@@ -95,7 +95,7 @@ class FloorPlant:
                 result = self.truth.run_trial(from_field(ff.input))
                 msg = self._Trial()
                 msg.header.stamp = self.node.get_clock().now().to_msg()
-                msg.plant, msg.trial, msg.sample_time = PLANT, len(stamps), 1e-3
+                msg.plant, msg.trial, msg.sample_time = PLANT, len(stamps), self.sample_time
                 msg.reference, msg.input, msg.output = self.reference, to_array(result.input), to_array(result.output)
                 self.pub.publish(msg)
                 stamps.append(time.perf_counter())
@@ -117,9 +117,10 @@ def main(argv: list[str]) -> None:
     if role == "learner":
         learner = FloorLearner(rclpy.create_node("floor_learner", namespace=NAMESPACE), setup, reference)
         try:
-            learner.run(stop.is_set)
+            learner.run(stop.is_set)  # until SIGINT
         except (KeyboardInterrupt, ExternalShutdownException):
-            return
+            pass
+        return
     trials, readers = int(argv[1]), int(argv[2])
     threads, logger = [], None
     if role in ("both", "all"):

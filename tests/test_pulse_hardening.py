@@ -87,15 +87,19 @@ def test_fir_1000_samples_within_the_memory_model():
 
 
 def _peak_rss_of_design(method: str, **fields) -> tuple[float, float]:
-    """(peak RSS of a fresh process that ran the design, of the same process before it) [bytes]."""
-    code = ("import resource, json, sys\n"
+    """(peak RSS of a fresh process that ran the design, of the same process before it) [bytes]. The peak is
+    the process's own VmHWM [kB]: ru_maxrss keeps the pytest parent's RSS across the fork and exec (a parent
+    of 895 MB once made a 258 MB design's peak look like 895 MB)."""
+    code = ("import json, sys\n"
             "import cvxpy\n"
             "from ilc_core.pulse.request import PulseRequest, design_pulse\n"
             "from ilc_core.pulse import design\n"
-            "base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+            "def hwm():\n"
+            "    return int(next(l for l in open('/proc/self/status') if l.startswith('VmHWM:')).split()[1])\n"
+            "base = hwm()\n"
             f"out = design_pulse(PulseRequest(method={method!r}, plant_preset='khalate2012', **{fields!r}), "
             "cache=False)\n"
-            "print(json.dumps([out['success'], base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss]))\n")
+            "print(json.dumps([out['success'], base, hwm()]))\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     ok, base, peak = json.loads(res.stdout.strip().splitlines()[-1])
     assert ok, res.stderr
